@@ -30,7 +30,7 @@ _INLINE_CODE = re.compile(r"`[^`\n]*`")
 # [text](target "title") and ![alt](target); the target has no spaces (or is in <...>)
 _LINK = re.compile(r"!?\[(?:[^\[\]]|\[[^\]]*\])*\]\(\s*(<[^>]*>|[^)\s]*)(?:\s+\"[^\"]*\")?\s*\)")
 _REF_DEF = re.compile(r"^\s{0,3}\[[^\]]+\]:\s*(\S+)")
-_HTML_SRC = re.compile(r"""<(?:img|a)\b[^>]*\b(?:src|href)\s*=\s*["']([^"']+)["']""", re.I)
+_HTML_SRC = re.compile(r"""<(?:img|a)\b[^>]*\b(?:src|href)\s*=\s*["']([^"']+)["']""", re.IGNORECASE)
 _HEADING = re.compile(r"^(#{1,6})\s+(.*?)\s*#*\s*$")
 _ATTR = re.compile(r"\s*\{([^}]*)\}\s*$")
 
@@ -108,7 +108,7 @@ def broken_links(path: Path, root: Path = ROOT) -> list[str]:
                 problems.append(f"{target}: not a relative link or a web address")
             continue
         file_part, _, anchor = target.partition("#")
-        if file_part.startswith("/") or file_part.startswith("\\"):
+        if file_part.startswith(("/", "\\")):
             problems.append(f"{target}: absolute path (use a path relative to the page)")
             continue
         dest = (path.parent / file_part).resolve() if file_part else path.resolve()
@@ -218,7 +218,7 @@ def _mkdocs_build(config: Path, site: Path) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(config),
          "-d", str(site)],
-        capture_output=True, text=True, timeout=300, env=env, cwd=config.parent,
+        capture_output=True, text=True, timeout=300, env=env, cwd=config.parent, check=False,
     )
 
 
