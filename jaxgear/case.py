@@ -45,15 +45,65 @@ __all__ = [
 ]
 
 class CaseError(ValueError):
-    """A case (or case file) is invalid. The message names the field and the value."""
+    """A case (or case file) is invalid. The message names the field and the value.
+
+    Raised by the data model's validation, it also carries what it is about, so that the case
+    file reader can say it again in the file's own keys and units
+    (``operating.speed_rpm = 0: must be a finite number > 0``):
+
+    - `owner`: the class whose field is wrong (None for a plain message);
+    - `field`: the field's path below `owner` (``"speed"``, ``"nodes[2].z"``, ``"casing.size"``);
+    - `value`: the wrong value (SI);
+    - `expected`: what was expected, with ``{name}`` placeholders for the quantities in `refs`;
+    - `refs`: ``{name: (SI value, case-file unit or None)}``.
+    """
+
+    def __init__(self, message: str, *, owner: type | None = None, field: str | None = None,
+                 value: Any = None, expected: str = "",
+                 refs: dict[str, tuple[float, str | None]] | None = None):
+        super().__init__(message)
+        self.owner = owner
+        self.field = field
+        self.value = value
+        self.expected = expected
+        self.refs = dict(refs or {})
+
+    def within(self, owner: type, prefix: str) -> CaseError:
+        """The same error seen from `owner`, whose field `prefix` holds the erring object."""
+        if self.field is None:
+            return CaseError(f"{owner.__name__}.{prefix}: {self}")
+        return _error(owner, f"{prefix}.{self.field}", self.value, self.expected, self.refs)
+
+
+# SI unit of each case-file unit, for messages about values given in SI (the Python API)
+def _si_unit(unit: str | None) -> str:
+    si = {"mm": "m", "um": "m", "deg": "rad", "rpm": "rad/s", "kW": "W", "GPa": "Pa",
+          "g": "m/s^2", "kg_m2": "kg m^2", "kg_m3": "kg/m^3", "N_per_m": "N/m",
+          "Nm_per_rad": "N m/rad", "Ns_per_m": "N s/m", "Nms_per_rad": "N m s/rad",
+          "Nm": "N m"}
+    return si.get(unit, unit or "")
+
+
+def _error(owner: type, field: str, value: Any, expected: str,
+           refs: dict[str, tuple[float, str | None]]) -> CaseError:
+    text = expected
+    if refs:
+        # a quantity named after a field of `owner` is said as "name = value unit"
+        names = {f.name for f in dataclasses.fields(owner)} if dataclasses.is_dataclass(owner) else set()
+        text = expected.format(**{
+            k: (f"{k} = " if k in names else "") + f"{v:.4g} {_si_unit(u)}".rstrip()
+            for k, (v, u) in refs.items()})
+    return CaseError(f"{owner.__name__}.{field} = {value!r}: {text}", owner=owner, field=field,
+                     value=value, expected=expected, refs=refs)
 
 
 def _f(unit: str | None = None, doc: str = "", **kw) -> Any:
     return field(metadata={"unit": unit, "doc": doc}, **kw)
 
 
-def _err(obj, name, value, expected):
-    raise CaseError(f"{type(obj).__name__}.{name} = {value!r}: {expected}")
+def _err(obj, name, value, expected, **refs):
+    """Raise the CaseError of field `name` of `obj` (refs: name=(SI value, file unit))."""
+    raise _error(type(obj), name, value, expected, refs)
 
 
 def _positive(obj, *names):
@@ -235,7 +285,8 @@ class ShaftSegment:
         _positive(self, "length", "d_outer")
         _nonneg(self, "d_inner")
         if self.d_inner >= self.d_outer:
-            _err(self, "d_inner", self.d_inner, f"must be smaller than d_outer={self.d_outer!r} m")
+            _err(self, "d_inner", self.d_inner, "must be smaller than {d_outer}",
+                 d_outer=(self.d_outer, "mm"))
 
 
 @dataclass(frozen=True)
@@ -299,12 +350,14 @@ class Shaft:
         if len(set(names)) != len(names):
             _err(self, "nodes", names, "condensation node names must be unique")
         total = self.length
-        for n in self.nodes:
+        for i, n in enumerate(self.nodes):
             if n.z > total + 1e-12:
-                _err(self, f"nodes[{n.name!r}].z", n.z, f"lies beyond the shaft end at {total} m")
-        for d in self.disks:
+                _err(self, f"nodes[{i}].z", n.z, f"node {n.name!r} lies beyond the shaft end at {{end}}",
+                     end=(total, "mm"))
+        for i, d in enumerate(self.disks):
             if d.z > total + 1e-12:
-                _err(self, f"disks[{d.name!r}].z", d.z, f"lies beyond the shaft end at {total} m")
+                _err(self, f"disks[{i}].z", d.z, f"disk {d.name!r} lies beyond the shaft end at {{end}}",
+                     end=(total, "mm"))
 
     @property
     def length(self) -> float:
@@ -479,9 +532,9 @@ class MatrixCasing(CasingSpec):
             _err(self, "node_kinds", self.node_kinds, "needs one kind per node name")
         if len(self.node_positions) != 3 * len(self.node_names):
             _err(self, "node_positions", self.node_positions, "needs 3 values per node")
-        for k in self.node_kinds:
+        for i, k in enumerate(self.node_kinds):
             if k not in NODE_KINDS:
-                _err(self, "node_kinds", k, f"unknown node kind; expected one of {NODE_KINDS}")
+                _err(self, f"node_kinds[{i}]", k, f"unknown node kind; expected one of {NODE_KINDS}")
 
 
 @dataclass(frozen=True)
@@ -523,18 +576,32 @@ class Operating:
     The input torque `P / Ω_in` is applied at the driving shaft's power input node. The driven
     machine is a torsional coupling of stiffness `load_stiffness` from the power output node to
     the body; its static twist carries the load torque, so the mean mesh force carries the
-    transmitted torque and the drivetrain has no free rigid-body rotation (DOCS: gearbox.py).
+    transmitted torque and the drivetrain has no free rigid-body rotation (docs/equations.md).
+
+    `load_factor` is the overload of the case's default maneuver, level flight, in units of
+    g0 along body x, y and z: the body accelerates by `load_factor` on top of steady 1 g
+    flight, with gravity (1 g along body −y) always included. So `(0, 0, 0)` ("0 g") is 1 g
+    level flight, and the reference study's overload of `n` g is `(n, 0, 0)`, along body x
+    (docs/conventions.md, docs/maneuvers.md). In SI it is an acceleration, m/s².
     """
 
     speed: float = _f("rpm", "input (driving shaft) speed, positive about +z")
     power: float = _f("kW", "transmitted power")
     load_stiffness: float = _f("Nm_per_rad", "torsional stiffness of the load coupling", default=2e4)
     load_damping_ratio: float = _f(None, "damping ratio of the load coupling mode", default=0.1)
+    load_factor: tuple[float, ...] = _f(
+        "g", "overload of the default level-flight maneuver along body (x, y, z); "
+        "(0, 0, 0) = 1 g level flight, gravity included (docs/conventions.md)",
+        default=(0.0, 0.0, 0.0))
 
     def __post_init__(self):
         _coerce_floats(self)
         _positive(self, "speed", "load_stiffness")
         _nonneg(self, "power", "load_damping_ratio")
+        if len(self.load_factor) != 3:
+            _err(self, "load_factor", self.load_factor,
+                 f"needs 3 values (body x, y, z), got {len(self.load_factor)}")
+        _finite(self, "load_factor")
 
 
 @dataclass(frozen=True)
@@ -596,4 +663,4 @@ class Case:
         try:
             self.casing.check_bearings(self.bearings)
         except CaseError as e:
-            raise CaseError(f"Case.casing: {e}") from None
+            raise e.within(Case, "casing") from None

@@ -13,6 +13,8 @@ path in the file (``gear_pair.module_n_mm``).
 from __future__ import annotations
 
 import dataclasses
+import decimal
+import difflib
 import json
 import math
 import pathlib
@@ -74,18 +76,67 @@ UNITS: dict[str, float] = {
 }
 
 
-def _to_unit(v: float, fac: float) -> float:
-    """`v / fac`, nudged by a few ulps where needed so that `load_case` gets `v` back exactly."""
-    x = v / fac
-    if x * fac == v or not math.isfinite(x):
-        return x
-    for direction in (math.inf, -math.inf):
-        y = x
-        for _ in range(4):
-            y = math.nextafter(y, direction)
-            if y * fac == v:
-                return y
-    return x
+def _decimal_shift(unit: str) -> int | None:
+    """k if `unit` is 10^-k of its SI unit (mm: 3, um: 6), else None."""
+    fac = UNITS[unit]
+    k = round(-math.log10(fac))
+    return k if k > 0 and 10.0**-k == fac else None
+
+
+# exact decimal arithmetic: enough digits for any product or quotient of two doubles
+_EXACT = decimal.Context(prec=800, Emin=-9999, Emax=9999)
+
+
+def _to_si(x: float | decimal.Decimal, unit: str | None) -> float:
+    """A case-file value in `unit` (a float, or the exact decimal the file wrote) in SI.
+
+    The value is rounded once, to the double nearest to its SI value. In decimal units (mm,
+    um) the decimal point of the value as written is shifted, as the same literal would be in
+    Python (``backlash_um = 3.68`` is exactly ``3.68e-6``, which ``3.68 * 1e-6`` is not). In
+    the others the decimal is multiplied exactly by the unit's factor (for a float, exactly
+    ``x * factor``: ``helix_angle_deg = 15`` is ``math.radians(15)``).
+    """
+    if unit is None:
+        return float(x)
+    k = _decimal_shift(unit)
+    if k is not None:
+        d = x if isinstance(x, decimal.Decimal) else decimal.Decimal(repr(float(x)))
+        return float(d.scaleb(-k))
+    d = x if isinstance(x, decimal.Decimal) else decimal.Decimal(float(x))
+    if not d.is_finite():
+        return float(d) * UNITS[unit]
+    return float(_EXACT.multiply(d, decimal.Decimal(UNITS[unit])))
+
+
+def _from_si(v: float, unit: str | None) -> float | decimal.Decimal:
+    """The shortest decimal in `unit` that :func:`_to_si` turns back into `v`, bit for bit.
+
+    In a decimal unit it is the shortest decimal of `v` with the point shifted (``100e-6`` m
+    is ``100`` um). Otherwise the first of 1, 2, ... significant digits of `v / factor` that
+    converts back exactly, so a file says ``1500.0`` rpm, not ``1500.0000000000002``.
+    """
+    if unit is None or UNITS[unit] == 1.0 or not math.isfinite(v):
+        return v
+    k = _decimal_shift(unit)
+    if k is not None:
+        return decimal.Decimal(repr(v)).scaleb(k)
+    q = _EXACT.divide(decimal.Decimal(v), decimal.Decimal(UNITS[unit]))
+    for digits in range(1, 40):
+        d = decimal.Context(prec=digits).plus(q)
+        if _to_si(d, unit) == v:
+            return d
+    return q  # not reached for doubles: 40 digits always convert back
+
+
+def _plain(v):
+    """`v` with exact decimals turned into floats (for messages and :func:`case_to_dict`)."""
+    if isinstance(v, decimal.Decimal):
+        return float(v)
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    return v
 
 
 def _join(where: str, key: str) -> str:
@@ -106,8 +157,7 @@ def _to_toml_value(obj) -> Any:
             unit = f.metadata.get("unit")
             key = f"{f.name}_{unit}" if unit else f.name
             if unit:
-                fac = UNITS[unit]
-                v = tuple(_to_unit(x, fac) for x in v) if isinstance(v, tuple) else _to_unit(v, fac)
+                v = tuple(_from_si(x, unit) for x in v) if isinstance(v, tuple) else _from_si(v, unit)
             out[key] = _to_toml_value(v)
         return out
     if isinstance(obj, tuple):
@@ -116,9 +166,16 @@ def _to_toml_value(obj) -> Any:
 
 
 def case_to_dict(case: Case) -> dict:
-    """The case as a TOML-ready dict in engineering units (unit-suffixed keys)."""
-    d = _to_toml_value(case)
-    return {"jaxgear_version": FORMAT_VERSION, **d}
+    """The case as a TOML-ready dict in engineering units (unit-suffixed keys).
+
+    **Returns:** nested dicts, lists, strings and numbers (floats; the file written by
+    :func:`save_case` keeps the exact decimals of the SI values in mm and um).
+    """
+    return _plain(_case_to_exact_dict(case))
+
+
+def _case_to_exact_dict(case: Case) -> dict:
+    return {"jaxgear_version": FORMAT_VERSION, **_to_toml_value(case)}
 
 
 def _field_key(f) -> str:
@@ -146,6 +203,7 @@ def _from_dict(cls, data: dict, where: str):
     if not isinstance(data, dict):
         raise CaseError(f"{_prefix(where)}expected a table, got {data!r}")
     hints = get_type_hints(cls)
+    raw = data
     data = dict(data)
     kwargs = {}
     if issubclass(cls, ElementSpec):
@@ -156,6 +214,15 @@ def _from_dict(cls, data: dict, where: str):
         msg = _unknown_key_message(cls, k)
         if msg is not None:
             raise CaseError(f"{_join(where, k)}: wrong unit: {msg}")
+    known = [_field_key(f) for f in dataclasses.fields(cls)]
+    unknown = sorted(str(k) for k in data if k not in known)
+    if unknown:
+        hint = ""
+        close = difflib.get_close_matches(unknown[0], known, n=1, cutoff=0.7)
+        if close:
+            hint = f" (did you mean {close[0]!r}?)"
+        raise CaseError(f"{_prefix(where)}unknown field(s) {unknown} in {cls.__name__}{hint}; "
+                        f"known fields are {known}")
     for f in dataclasses.fields(cls):
         unit = f.metadata.get("unit")
         key = _field_key(f)
@@ -166,22 +233,68 @@ def _from_dict(cls, data: dict, where: str):
         v = data.pop(key)
         t = hints[f.name]
         kwargs[f.name] = _convert(t, v, unit, _join(where, key))
-    if data:
-        known = [_field_key(f) for f in dataclasses.fields(cls)]
-        raise CaseError(f"{_prefix(where)}unknown field(s) {sorted(data)} in {cls.__name__}; "
-                        f"known fields are {known}")
     try:
         return cls(**kwargs)
     except CaseError as e:
+        if e.owner is cls and e.field is not None:
+            raise CaseError(_file_message(cls, kwargs, raw, e, where)) from None
         raise CaseError(f"{_prefix(where)}{e}") from None
     except TypeError as e:
         raise CaseError(f"{_prefix(where)}{e}") from None
 
 
+_SEGMENT = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
+
+
+def _file_message(cls, kwargs: dict, raw: dict, e: CaseError, where: str) -> str:
+    """`e` (about a field of `cls`, in SI) said in the file's keys and units."""
+    keys, unit, obj_fields, values = [], None, dataclasses.fields(cls), dict(kwargs)
+    segments = e.field.split(".")
+    for i, seg in enumerate(segments):
+        m = _SEGMENT.match(seg)
+        f = next((f for f in obj_fields if m and f.name == m.group(1)), None)
+        if f is None:  # not a plain field path: say it as the data model does
+            return f"{_prefix(where)}{e}"
+        unit = f.metadata.get("unit")
+        keys.append(_field_key(f) + (f"[{m.group(2)}]" if m.group(2) else ""))
+        if i + 1 < len(segments):
+            val = values.get(f.name)
+            if m.group(2) is not None:
+                val = val[int(m.group(2))]
+            if not dataclasses.is_dataclass(val):
+                return f"{_prefix(where)}{e}"
+            obj_fields = dataclasses.fields(val)
+            values = {g.name: getattr(val, g.name) for g in obj_fields}
+    value = e.value
+    given = raw.get(keys[0]) if len(keys) == 1 else None
+    if given is not None and not isinstance(given, dict) and not _is_table_array(given):
+        shown = _plain(given)  # as the user wrote it
+    elif isinstance(value, (tuple, list)):
+        shown = [_plain(_from_si(x, unit)) if isinstance(x, float) else x for x in value]
+    elif isinstance(value, float):
+        shown = _plain(_from_si(value, unit))
+    else:
+        shown = value
+    text = e.expected
+    if e.refs:
+        # a quantity named after a sibling field is said as that field's key
+        siblings = {f.name: f for f in obj_fields}
+        text = text.format(**{k: _quantity(v, u, siblings.get(k)) for k, (v, u) in e.refs.items()})
+    return f"{_join(where, '.'.join(keys))} = {shown!r}: {text}"
+
+
+def _quantity(v: float, unit: str | None, f: dataclasses.Field | None = None) -> str:
+    """`v` (SI) in `unit` to 4 significant digits: ``20 mm``, or ``d_outer_mm = 20`` for field `f`."""
+    x = f"{v / UNITS[unit]:.4g}" if unit else f"{v:.4g}"
+    if f is not None:
+        return f"{_field_key(f)} = {x}"
+    return f"{x} {unit}" if unit else x
+
+
 def _spec_type(family: type[ElementSpec], v, where: str) -> type:
     """The concrete element type named by the table's ``type`` key (the family's default if none)."""
     if not isinstance(v, dict):
-        raise CaseError(f"{where} = {v!r}: expected a table")
+        raise CaseError(f"{where} = {_plain(v)!r}: expected a table")
     try:
         return family.spec_type(v.get("type"))
     except CaseError as e:
@@ -196,20 +309,20 @@ def _convert(t, v, unit, where):
         return _from_dict(t, v, where)
     if origin is tuple:
         if not isinstance(v, list):
-            raise CaseError(f"{where} = {v!r}: expected a list")
+            raise CaseError(f"{where} = {_plain(v)!r}: expected a list")
         (et, *_) = get_args(t)
         return tuple(_convert(et, x, unit, f"{where}[{i}]") for i, x in enumerate(v))
     if t is float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise CaseError(f"{where} = {v!r}: expected a number")
-        return float(v) * (UNITS[unit] if unit else 1.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float, decimal.Decimal)):
+            raise CaseError(f"{where} = {_plain(v)!r}: expected a number")
+        return _to_si(v if isinstance(v, decimal.Decimal) else float(v), unit)
     if t is int:
         if isinstance(v, bool) or not isinstance(v, int):
-            raise CaseError(f"{where} = {v!r}: expected an integer")
+            raise CaseError(f"{where} = {_plain(v)!r}: expected an integer")
         return v
     if t is str:
         if not isinstance(v, str):
-            raise CaseError(f"{where} = {v!r}: expected a string")
+            raise CaseError(f"{where} = {_plain(v)!r}: expected a string")
         return v
     return v
 
@@ -245,7 +358,8 @@ def load_case(path: str | pathlib.Path) -> Case:
     if not path.is_file():
         raise CaseError(f"{path}: no such case file")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        # floats as the exact decimals written, so that mm and um convert exactly
+        data = tomllib.loads(path.read_text(encoding="utf-8"), parse_float=decimal.Decimal)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise CaseError(f"{path}: malformed TOML: {e}") from None
     return case_from_dict(data, where=str(path))
@@ -253,7 +367,7 @@ def load_case(path: str | pathlib.Path) -> Case:
 
 def case_to_toml(case: Case) -> str:
     """The case file text of `case` (what :func:`save_case` writes)."""
-    return _toml_dumps(case_to_dict(case))
+    return _toml_dumps(_case_to_exact_dict(case))
 
 
 def save_case(case: Case, path: str | pathlib.Path) -> None:
@@ -279,6 +393,8 @@ def _toml_scalar(v) -> str:
         return "true" if v else "false"
     if isinstance(v, int):
         return str(v)
+    if isinstance(v, decimal.Decimal):
+        return _decimal_text(v)
     if isinstance(v, float):
         if math.isnan(v):
             return "nan"
@@ -290,6 +406,20 @@ def _toml_scalar(v) -> str:
     if isinstance(v, list):
         return "[" + ", ".join(_toml_scalar(x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} value {v!r} to TOML")
+
+
+def _decimal_text(d: decimal.Decimal) -> str:
+    """A finite decimal as a TOML float: ``100.0``, ``0.0235``, ``1.5e-12``."""
+    if not d.is_finite():
+        return _toml_scalar(float(d))
+    d = d.normalize()
+    if d == 0:
+        return "-0.0" if d.is_signed() else "0.0"
+    if -4 <= d.adjusted() < 16:  # where repr() writes a float without exponent
+        text = format(d, "f")
+        return text if "." in text else text + ".0"
+    mantissa, exp = format(d, "e").split("e")
+    return f"{mantissa if '.' in mantissa else mantissa + '.0'}e{int(exp)}"
 
 
 def _is_table_array(v) -> bool:
@@ -330,7 +460,7 @@ def _reference_table(cls, title: str) -> list[str]:
         if f.default is not dataclasses.MISSING:
             dv = f.default
             if unit and isinstance(dv, float):
-                dv = _to_unit(dv, UNITS[unit])
+                dv = _plain(_from_si(dv, unit))
             default = repr(dv)
         elif f.default_factory is not dataclasses.MISSING:
             default = "(table)"

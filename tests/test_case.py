@@ -71,8 +71,19 @@ def _write_modified(tmp_path, old, new):
         ("module_n_mm = 2.0", "module_n_in = 2.0", r"bad\.toml: gear_pair\.module_n_in: wrong unit: field 'module_n' is given in mm; write it as 'module_n_mm'"),
         ("module_n_mm = 2.0", "module_n = 0.002", r"gear_pair\.module_n: wrong unit"),
         ("teeth1 = 17", "teeth1 = 17.5", r"gear_pair\.teeth1 = 17\.5: expected an integer"),
-        ("d_inner_mm = 0.0", "d_inner_mm = 30.0", r"driving_shaft\.segments\[0\]: ShaftSegment\.d_inner = 0\.03: must be smaller than d_outer"),
-        ("k_radial_N_per_m = 150000000.0", "k_radial_N_per_m = -1.0", r"bearings\[0\]: Bearing\.k_radial = -1\.0: must be a finite number > 0"),
+        # validation errors in the file's own keys and units, the value as written
+        ("d_inner_mm = 0.0", "d_inner_mm = 30.0", r"bad\.toml: driving_shaft\.segments\[0\]\.d_inner_mm = 30\.0: must be smaller than d_outer_mm = 20$"),
+        ("k_radial_N_per_m = 150000000.0", "k_radial_N_per_m = -1.0", r"bad\.toml: bearings\[0\]\.k_radial_N_per_m = -1\.0: must be a finite number > 0$"),
+        ("speed_rpm = 1500.0", "speed_rpm = 0", r"bad\.toml: operating\.speed_rpm = 0: must be a finite number > 0$"),
+        ("pressure_angle_n_deg = 20.0", "pressure_angle_n_deg = 50", r"gear_pair\.pressure_angle_n_deg = 50: must be below 45 deg$"),
+        ("z_mm = 45.0", "z_mm = 2000", r"driving_shaft\.nodes\[1\]\.z_mm = 2000\.0: node 'bearing1' lies beyond the shaft end at 140 mm$"),
+        ("teeth1 = 17", "teth1 = 17", r"gear_pair: unknown field\(s\) \['teth1'\] in GearPair \(did you mean 'teeth1'\?\); known fields are \['module_n_mm'"),
+        # the load-factor vector: three finite numbers in g
+        ("load_factor_g = [0.0, 0.0, 0.0]", "load_factor_g = [0.0, 5.0]", r"operating\.load_factor_g = \[0\.0, 5\.0\]: needs 3 values \(body x, y, z\), got 2$"),
+        ("load_factor_g = [0.0, 0.0, 0.0]", "load_factor_g = [0.0, nan, 5]", r"operating\.load_factor_g = \[0\.0, nan, 5\]: must be finite numbers$"),
+        ("load_factor_g = [0.0, 0.0, 0.0]", "load_factor_g = [0.0, inf, 5]", r"operating\.load_factor_g = \[0\.0, inf, 5\]: must be finite numbers$"),
+        ("load_factor_g = [0.0, 0.0, 0.0]", 'load_factor_g = ["x", 0, 0]', r"operating\.load_factor_g\[0\] = 'x': expected a number$"),
+        ("load_factor_g = [0.0, 0.0, 0.0]", "load_factor_g = 5", r"operating\.load_factor_g = 5: expected a list$"),
         ("jaxgear_version = 1", "jaxgear_version = 7", r"jaxgear_version = 7 is not supported"),
         ('name = "centrifuge_rig"', 'name = "centrifuge_rig"\ncolour = "red"', r"unknown field\(s\) \['colour'\] in Case"),
         ('type = "box"', 'type = "Sphere"', r"casing\.type: unknown casing type 'Sphere'; known types are 'box', 'matrix', 'mesh'"),
@@ -183,10 +194,55 @@ def test_floating_bearings_and_rigid_casing_load_from_toml(tmp_path):
          r"Bearing\.k_radial = 0\.0: must be a finite number > 0"),
         (lambda b: (dataclasses.replace(b[0], k_axial=-1.0), *b[1:]),
          r"Bearing\.k_axial = -1\.0: must be a finite number >= 0"),
-        (lambda b: b[:3], r"Case\.casing: BoxCasing\.bore_radii = .*: needs 3 radii \(one per bearing\)"),
+        (lambda b: b[:3], r"Case\.casing\.bore_radii = .*: needs 3 radii \(one per bearing\)"),
     ],
 )
 def test_bearing_set_validation(change, match):
     case = jg.cases.centrifuge_rig()
     with pytest.raises(CaseError, match=match):
         dataclasses.replace(case, bearings=change(case.bearings))
+
+
+def test_generated_files_print_the_short_decimal():
+    # the rig's 100 um backlash and 1500 rpm print as 100.0 and 1500.0, not 100.00000000000001
+    text = case_to_toml(jg.cases.centrifuge_rig())
+    assert "\nbacklash_um = 100.0\n" in text
+    assert "\nspeed_rpm = 1500.0\n" in text
+    assert "\nhelix_angle_deg = 15.0\n" in case_to_toml(jg.cases.agb())
+    # a decimal written in a unit loads as the Python literal of its SI value, and is written
+    # back as the same short decimal
+    for lit, unit, si in [("100", "um", 100e-6), ("0.1", "mm", 0.1e-3), ("4.25", "mm", 4.25e-3),
+                          ("1.23", "um", 1.23e-6), ("180", "um", 180e-6), ("70", "mm", 70e-3),
+                          ("3.68", "um", 3.68e-6), ("15", "deg", math.radians(15.0)),
+                          ("5", "g", 5 * jg.G0), ("71", "GPa", 71e9)]:
+        field = {"um": "backlash_um", "mm": "module_n_mm", "deg": "helix_angle_deg",
+                 "g": "load_factor_g", "GPa": "E_GPa"}[unit]
+        case = jg.cases.centrifuge_rig()
+        data = tomllib.loads(case_to_toml(case))
+        table = {"um": data["gear_pair"], "mm": data["gear_pair"], "deg": data["gear_pair"],
+                 "g": data["operating"], "GPa": data["gear_pair"]["material"]}[unit]
+        table[field] = [float(lit), 0.0, 0.0] if unit == "g" else float(lit)
+        back = case_from_dict(data)
+        obj = {"g": back.operating, "GPa": back.gear_pair.material}.get(unit, back.gear_pair)
+        got = getattr(obj, field.rsplit("_", 1)[0])
+        assert (got[0] if unit == "g" else got) == si, (lit, unit)
+        again = tomllib.loads(case_to_toml(back))
+        table = {"g": again["operating"], "GPa": again["gear_pair"]["material"]}.get(unit, again["gear_pair"])
+        assert (table[field][0] if unit == "g" else table[field]) == float(lit)
+        assert f"{field} = {float(lit)!r}" in case_to_toml(back) or unit == "g"
+
+
+def test_unit_conversion_round_trips_random_values_exactly(tmp_path):
+    # every float comes back bit for bit through the shortest decimal, whatever its digits
+    import random
+
+    rng = random.Random(0)
+    values = [rng.uniform(1e-7, 1.0) * 10 ** rng.randint(-3, 3) for _ in range(200)]
+    case = jg.cases.centrifuge_rig()
+    gp = dataclasses.replace(case.gear_pair, te_amplitudes=tuple(values[:100]),
+                             te_phases=tuple(values[100:]))
+    op = dataclasses.replace(case.operating, load_factor=tuple(values[:3]), speed=values[3])
+    case = dataclasses.replace(case, gear_pair=gp, operating=op)
+    p = tmp_path / "r.toml"
+    save_case(case, p)
+    assert load_case(p) == case
