@@ -1,4 +1,8 @@
-"""Solid FE casing: assembly, RBE3 couplings, grounded reduction, imports, cache (MODEL.md §2.2–2.4)."""
+"""Solid FE casing: mesher, assembly, RBE3 couplings, grounded reduction, imports, cache (docs/casing.md)."""
+
+import dataclasses
+import json
+import pathlib
 
 import meshio
 import numpy as np
@@ -12,6 +16,8 @@ from helpers import rel_err
 from skfem.helpers import dot
 from skfem.models.elasticity import lame_parameters, linear_elasticity
 
+import jaxgear as jg
+from jaxgear.fe import box_mesh, cache, coupling, reduction, solid
 from jaxgear.fe import casing as C
 from jaxgear.fe.condense import rigid_body_vectors
 from jaxgear.substructure import ReducedSubstructure
@@ -64,30 +70,30 @@ def _translational_rbv(points):
 @pytest.fixture(scope="module")
 def box():
     """Coarse small box: mesh, assembled model, couplings, fixed points, reduction."""
-    bm = C.box_casing_mesh(**BOX, mesh_size=COARSE)
-    model = C.assemble_solid(bm.mesh, E=E, nu=NU, rho=RHO)
+    bm = box_mesh.box_casing_mesh(**BOX, mesh_size=COARSE)
+    model = solid.assemble_solid(bm.mesh, E=E, nu=NU, rho=RHO)
     cpl = [
-        C.surface_coupling(model, f, c, name=n, kind="bearing")
+        coupling.surface_coupling(model, f, c, name=n, kind="bearing")
         for f, c, n in zip(bm.seat_facets, BOX["bore_centers"], NAMES)
     ]
-    mf = C._measurement_facets(bm.mesh, np.array(MEAS), 0.015, COARSE)
-    cpl.append(C.surface_coupling(model, mf, MEAS, name="measurement", kind="measurement"))
-    fixed = C._pad_points(model.points, bm.pads, -0.06, 0.16)
-    red = C.condense_grounded(model, cpl, fixed)
+    mf = coupling.measurement_facets(bm.mesh, np.array(MEAS), 0.015, COARSE)
+    cpl.append(coupling.surface_coupling(model, mf, MEAS, name="measurement", kind="measurement"))
+    fixed = box_mesh.pad_points(model.points, bm.pads, -0.06, 0.16)
+    red = reduction.condense_grounded(model, cpl, fixed)
     return bm, model, cpl, fixed, red
 
 
 def _reduce_tiny(h):
-    bm = C.box_casing_mesh(**TINY, mesh_size=h)
-    model = C.assemble_solid(bm.mesh, E=E, nu=NU, rho=RHO)
+    bm = box_mesh.box_casing_mesh(**TINY, mesh_size=h)
+    model = solid.assemble_solid(bm.mesh, E=E, nu=NU, rho=RHO)
     cpl = [
-        C.surface_coupling(model, f, c, name=n, kind="bearing")
+        coupling.surface_coupling(model, f, c, name=n, kind="bearing")
         for f, c, n in zip(bm.seat_facets, TINY["bore_centers"], ["front", "rear"])
     ]
-    mf = C._measurement_facets(bm.mesh, np.array(TINY_MEAS), 0.015, h)
-    cpl.append(C.surface_coupling(model, mf, TINY_MEAS, name="measurement", kind="measurement"))
-    fixed = C._pad_points(model.points, bm.pads, -0.04, 0.1)
-    return bm, model, cpl, fixed, C.condense_grounded(model, cpl, fixed)
+    mf = coupling.measurement_facets(bm.mesh, np.array(TINY_MEAS), 0.015, h)
+    cpl.append(coupling.surface_coupling(model, mf, TINY_MEAS, name="measurement", kind="measurement"))
+    fixed = box_mesh.pad_points(model.points, bm.pads, -0.04, 0.1)
+    return bm, model, cpl, fixed, reduction.condense_grounded(model, cpl, fixed)
 
 
 @pytest.fixture(scope="module")
@@ -111,8 +117,8 @@ def test_vectorised_assembly_matches_scikit_fem():
     )
     lam, mu = lame_parameters(E, NU)
     for mesh, quadratic in ((hexm, True), (hexm, False), (tetm, True), (tetm, False)):
-        sm = C.assemble_solid(mesh, E=E, nu=NU, rho=RHO, quadratic=quadratic)
-        elem, order = C._ELEMENTS[(type(mesh), quadratic)]
+        sm = solid.assemble_solid(mesh, E=E, nu=NU, rho=RHO, quadratic=quadratic)
+        elem, order = solid.ELEMENTS[(type(mesh), quadratic)]
         vb = skfem.Basis(mesh, skfem.ElementVector(elem()), intorder=order)
         K = skfem.asm(linear_elasticity(lam, mu), vb)
         M = RHO * skfem.asm(skfem.BilinearForm(lambda u, v, w: dot(u, v)), vb)
@@ -182,11 +188,11 @@ def test_solid_cantilever_matches_beam_theory():
         np.linspace(0, L, 11), np.linspace(-b / 2, b / 2, 2), np.linspace(-b / 2, b / 2, 2)
     )
     nu = 0.3
-    model = C.assemble_solid(mesh, E=E, nu=nu, rho=RHO)
+    model = solid.assemble_solid(mesh, E=E, nu=nu, rho=RHO)
     tip = mesh.facets_satisfying(lambda x: np.isclose(x[0], L), boundaries_only=True)
-    cpl = C.surface_coupling(model, tip, (L, 0.0, 0.0), name="tip", kind="bearing")
+    cpl = coupling.surface_coupling(model, tip, (L, 0.0, 0.0), name="tip", kind="bearing")
     fixed = np.flatnonzero(np.isclose(model.points[:, 0], 0.0))
-    red = C.condense_grounded(model, [cpl], fixed)
+    red = reduction.condense_grounded(model, [cpl], fixed)
     F = np.linalg.inv(red.K)
     I = b**4 / 12
     A = b * b
@@ -304,7 +310,7 @@ def test_craig_bampton_modes_improve_the_first_frequency(tiny):
     """Fixed-interface modes: W Φ = 0, K = blockdiag(K*, ω²), modal mass I, and the CB first
     frequency lies between the full model's (Rayleigh–Ritz upper bound) and Guyan's."""
     _, model, cpl, fixed, red = tiny
-    cb = C.condense_grounded(model, cpl, fixed, n_modes=4)
+    cb = reduction.condense_grounded(model, cpl, fixed, n_modes=4)
     nn = 6 * len(cpl)
     Tf = cb.T[cb.free]
     assert np.max(np.abs(cb.W[:, cb.free] @ Tf[:, nn:])) < 1e-8 * np.max(np.abs(Tf[:, nn:]))
@@ -385,19 +391,19 @@ def test_build_box_casing_fields_and_disk_cache(tiny, tmp_path, monkeypatch):
     assert np.array_equal(np.asarray(again.L), np.asarray(sub.L))
     assert again.node_names == sub.node_names
     # any input change is a different key; so is a different code version
-    p0 = C._cache_path(tmp_path, "casing", {"E": E})
-    assert C._cache_path(tmp_path, "casing", {"E": E * (1 + 1e-12)}) != p0
-    monkeypatch.setattr(C, "CODE_VERSION", C.CODE_VERSION + "+")
-    assert C._cache_path(tmp_path, "casing", {"E": E}) != p0
+    p0 = cache.cache_path(tmp_path, "casing", {"E": E})
+    assert cache.cache_path(tmp_path, "casing", {"E": E * (1 + 1e-12)}) != p0
+    monkeypatch.setattr(cache, "CODE_VERSION", cache.CODE_VERSION + "+")
+    assert cache.cache_path(tmp_path, "casing", {"E": E}) != p0
     with pytest.raises(AssertionError, match="rebuilt"):
         C.build_box_casing(**kw)
 
 
 def test_default_cache_dir_from_environment(monkeypatch, tmp_path):
     monkeypatch.setenv("JAXGEAR_CACHE", str(tmp_path / "c"))
-    assert C.default_cache_dir() == tmp_path / "c"
+    assert cache.default_cache_dir() == tmp_path / "c"
     monkeypatch.delenv("JAXGEAR_CACHE")
-    assert C.default_cache_dir().parts[-2:] == (".cache", "jaxgear")
+    assert cache.default_cache_dir().parts[-2:] == (".cache", "jaxgear")
 
 
 @pytest.mark.parametrize(
@@ -656,3 +662,52 @@ def test_mesh_import_errors(tmp_path):
         C.casing_from_mesh(tmp_path / "a.inp", **dict(kw, unit_scale=0.0))
     with pytest.raises(ValueError, match="node_positions names 'x'"):
         C.casing_from_mesh(tmp_path / "a.inp", **dict(kw, node_positions={"x": (0, 0, 0)}))
+
+
+def _agb_reference():
+    data = pathlib.Path(__file__).resolve().parents[1] / "data"
+    return json.loads((data / "agb_casing_coarse.json").read_text()), np.load(data / "agb_casing_coarse.npz")
+
+
+def test_agb_casing_matrices_unchanged(tmp_path):
+    # The built-in AGB casing at a coarse mesh (inputs in tests/data/agb_casing_coarse.json:
+    # the case's box, bore centres from its shafts' bearing nodes, mesh_size 0.08 m), built
+    # from its case spec and condensed to its 4 bores + measurement node. The reference K,
+    # M, L were recorded with build_box_casing(**inputs, cache=False) before fe/casing.py was
+    # split into its modules; the split must not change them (1e-12 of the largest entry).
+    inputs, ref = _agb_reference()
+    spec = jg.cases.agb().casing
+    spec = dataclasses.replace(spec, mesh_size=inputs["mesh_size"])
+    assert list(spec.center) == inputs["center"] and list(spec.bore_radii) == inputs["bore_radii"]
+    kw = dict(bore_centers=inputs["bore_centers"], bore_names=inputs["bore_names"], cache_dir=tmp_path)
+    sub = C.casing_superelement(spec, **kw)
+    assert sub.node_names == tuple(ref["node_names"])
+    assert sub.node_kinds == tuple(ref["node_kinds"])
+    np.testing.assert_array_equal(np.asarray(sub.node_positions), ref["node_positions"])
+    for got, want in ((sub.K, ref["K"]), (sub.M_base, ref["M"]), (sub.L_base, ref["L"])):
+        got = np.asarray(got)
+        assert got.shape == want.shape
+        assert np.max(np.abs(got - want)) <= 1e-12 * np.max(np.abs(want))
+    # the second build is the cached one, bit for bit
+    again = C.casing_superelement(spec, **kw)
+    assert np.array_equal(np.asarray(again.K), np.asarray(sub.K))
+
+
+def test_casing_superelement_rigid_and_matrix_specs(tmp_path):
+    inputs, ref = _agb_reference()
+    kw = dict(bore_centers=inputs["bore_centers"], bore_names=inputs["bore_names"])
+    assert C.casing_superelement(jg.RigidCasing(), **kw) is None  # bearings to rigid ground
+    scipy.io.mmwrite(tmp_path / "K.mtx", ref["K"])
+    scipy.io.mmwrite(tmp_path / "M.mtx", ref["M"])
+    spec = jg.MatrixCasing(K_path=str(tmp_path / "K.mtx"), M_path=str(tmp_path / "M.mtx"),
+                           node_names=tuple(ref["node_names"]), node_kinds=tuple(ref["node_kinds"]),
+                           node_positions=tuple(ref["node_positions"].ravel()))
+    sub = C.casing_superelement(spec, **kw)
+    assert np.array_equal(np.asarray(sub.K), 0.5 * (ref["K"] + ref["K"].T))
+    assert sub.node_names == tuple(ref["node_names"])
+
+    class Unbuilt(jg.CasingSpec):  # no type_name: not a case-file type, not registered here
+        pass
+
+    with pytest.raises(TypeError, match="no casing superelement builder for Unbuilt"):
+        C.casing_superelement(object.__new__(Unbuilt), **kw)
