@@ -307,7 +307,7 @@ class Disk:
 
 @dataclass(frozen=True)
 class Node:
-    """A condensation node of a shaft (MODEL.md §2.4), at an axial position."""
+    """A condensation node of a shaft (docs/shafts.md), at an axial position."""
 
     name: str = _f(doc="label, unique within the shaft")
     kind: str = _f(doc=f"one of {', '.join(NODE_KINDS)}")
@@ -326,8 +326,9 @@ class Shaft:
     """A stepped gear shaft: segments from its start, disks, and condensation nodes.
 
     The shaft axis is parallel to body z; the driving shaft's passes through the origin, the
-    driven shaft's through the centre-distance point (MODEL.md §1). Axial positions `z` of
-    disks and nodes are measured from the shaft start, which sits at body `z = z_start`.
+    driven shaft's through the centre-distance point (docs/conventions.md). Axial positions
+    `z` of disks and nodes are measured from the shaft start, which sits at body
+    `z = z_start`.
     """
 
     name: str = _f(doc="label")
@@ -376,7 +377,7 @@ class Shaft:
 
 @dataclass(frozen=True)
 class GearPair:
-    """A parallel-axis involute gear pair (ISO 21771) and its mesh settings (MODEL.md §3)."""
+    """A parallel-axis involute gear pair (ISO 21771) and its mesh settings (docs/gear-mesh.md)."""
 
     module_n: float = _f("mm", "normal module m_n")
     pressure_angle_n: float = _f("deg", "normal pressure angle alpha_n")
@@ -571,7 +572,7 @@ class RigidCasing(CasingSpec):
 
 @dataclass(frozen=True)
 class Operating:
-    """The operating point: input speed and power, and the driven machine (MODEL.md §6).
+    """The operating point: input speed and power, and the driven machine (docs/equations.md).
 
     The input torque `P / Ω_in` is applied at the driving shaft's power input node. The driven
     machine is a torsional coupling of stiffness `load_stiffness` from the power output node to
@@ -630,7 +631,7 @@ class Settings:
 
 @dataclass(frozen=True)
 class Case:
-    """A complete gearbox case (MODEL.md §8)."""
+    """A complete gearbox case: shafts, gear pair, bearings, casing, operating point, settings."""
 
     name: str = _f(doc="case name")
     driving_shaft: Shaft = _f(doc="driving gear shaft (pinion)")

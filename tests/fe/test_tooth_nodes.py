@@ -1,4 +1,4 @@
-"""Tooth-surface condensation nodes (MODEL.md §2.5)."""
+"""Tooth-surface condensation nodes (docs/gear-mesh.md)."""
 
 import math
 
@@ -7,7 +7,7 @@ import pytest
 
 from jaxgear.fe.tooth_nodes import tooth_surface_nodes
 
-# MODEL.md §3.1 reference pinion: m_n 4.25 mm, z 23, β 15°, b 70 mm -> r1 = 50.599 mm.
+# the reference pinion of docs/gear-mesh.md (the AGB pinion): m_n 4.25 mm, z 23, β 15°, b 70 mm -> r1 = 50.599 mm.
 M_N, Z, BETA, B = 4.25e-3, 23, math.radians(15.0), 70e-3
 
 
@@ -17,7 +17,7 @@ def test_count_radius_axial_positions():
     assert X.reshape(-1, 3).shape[0] == 3 * Z
     r = np.hypot(X[..., 0], X[..., 1])
     np.testing.assert_allclose(r, Z * M_N / (2 * math.cos(BETA)), rtol=1e-14)
-    np.testing.assert_allclose(r, 50.599e-3, atol=0.5e-6)  # MODEL.md worked value
+    np.testing.assert_allclose(r, 50.599e-3, atol=0.5e-6)  # the worked value
     np.testing.assert_allclose(
         X[..., 2], np.broadcast_to([B / 6, B / 2, 5 * B / 6], (Z, 3)), rtol=1e-14
     )
