@@ -13,6 +13,10 @@ Validation happens at construction: every class checks its fields in ``__post_in
 raises :class:`CaseError` naming the class, the field, the value and what was expected.
 """
 
+# Fields are declared with `_f`, a thin wrapper of `dataclasses.field` that adds the unit and
+# doc metadata; it returns a fresh Field each call, which is what RUF009 guards against.
+# ruff: noqa: RUF009
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,24 +28,24 @@ from typing import Any, ClassVar, get_args, get_origin, get_type_hints
 from .substructure import NODE_KINDS
 
 __all__ = [
-    "Material",
-    "ShaftSegment",
-    "Disk",
-    "Node",
-    "Shaft",
-    "GearPair",
-    "ElementSpec",
-    "BearingSpec",
     "Bearing",
-    "CasingSpec",
+    "BearingSpec",
     "BoxCasing",
-    "MatrixCasing",
-    "MeshCasing",
-    "RigidCasing",
-    "Operating",
-    "Settings",
     "Case",
     "CaseError",
+    "CasingSpec",
+    "Disk",
+    "ElementSpec",
+    "GearPair",
+    "Material",
+    "MatrixCasing",
+    "MeshCasing",
+    "Node",
+    "Operating",
+    "RigidCasing",
+    "Settings",
+    "Shaft",
+    "ShaftSegment",
 ]
 
 class CaseError(ValueError):

@@ -4,9 +4,9 @@ import dataclasses
 import gc
 import math
 import pathlib
-import tomllib
 
 import pytest
+import tomllib
 
 import jaxgear as jg
 from jaxgear.case import CaseError

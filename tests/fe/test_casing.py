@@ -679,7 +679,8 @@ def test_agb_casing_matrices_unchanged(tmp_path):
     spec = jg.cases.agb().casing
     spec = dataclasses.replace(spec, mesh_size=inputs["mesh_size"])
     assert list(spec.center) == inputs["center"] and list(spec.bore_radii) == inputs["bore_radii"]
-    kw = dict(bore_centers=inputs["bore_centers"], bore_names=inputs["bore_names"], cache_dir=tmp_path)
+    kw = {"bore_centers": inputs["bore_centers"], "bore_names": inputs["bore_names"],
+          "cache_dir": tmp_path}
     sub = C.casing_superelement(spec, **kw)
     assert sub.node_names == tuple(ref["node_names"])
     assert sub.node_kinds == tuple(ref["node_kinds"])
@@ -695,7 +696,7 @@ def test_agb_casing_matrices_unchanged(tmp_path):
 
 def test_casing_superelement_rigid_and_matrix_specs(tmp_path):
     inputs, ref = _agb_reference()
-    kw = dict(bore_centers=inputs["bore_centers"], bore_names=inputs["bore_names"])
+    kw = {"bore_centers": inputs["bore_centers"], "bore_names": inputs["bore_names"]}
     assert C.casing_superelement(jg.RigidCasing(), **kw) is None  # bearings to rigid ground
     scipy.io.mmwrite(tmp_path / "K.mtx", ref["K"])
     scipy.io.mmwrite(tmp_path / "M.mtx", ref["M"])
