@@ -147,7 +147,23 @@ def _prefix(where: str) -> str:
     return f"{where}: " if where else ""
 
 
-def _to_toml_value(obj) -> Any:
+def _float_from_si(v: float, unit: str | None) -> float:
+    """The float nearest :func:`_from_si` that :func:`_to_si` turns back into `v`, if any."""
+    y = _plain(_from_si(v, unit))
+    if unit is None or not math.isfinite(v) or _to_si(y, unit) == v:
+        return y
+    for direction in (math.inf, -math.inf):
+        z = y
+        for _ in range(4):
+            z = math.nextafter(z, direction)
+            if _to_si(z, unit) == v:
+                return z
+    return y
+
+
+def _to_toml_value(obj, exact: bool = True) -> Any:
+    """`obj` as TOML-ready values: `exact` gives Decimals in units, else floats."""
+    conv = _from_si if exact else _float_from_si
     if dataclasses.is_dataclass(obj):
         out: dict[str, Any] = {}
         if isinstance(obj, ElementSpec):
@@ -157,21 +173,22 @@ def _to_toml_value(obj) -> Any:
             unit = f.metadata.get("unit")
             key = f"{f.name}_{unit}" if unit else f.name
             if unit:
-                v = tuple(_from_si(x, unit) for x in v) if isinstance(v, tuple) else _from_si(v, unit)
-            out[key] = _to_toml_value(v)
+                v = tuple(conv(x, unit) for x in v) if isinstance(v, tuple) else conv(v, unit)
+            out[key] = _to_toml_value(v, exact)
         return out
     if isinstance(obj, tuple):
-        return [_to_toml_value(x) for x in obj]
+        return [_to_toml_value(x, exact) for x in obj]
     return obj
 
 
 def case_to_dict(case: Case) -> dict:
     """The case as a TOML-ready dict in engineering units (unit-suffixed keys).
 
-    **Returns:** nested dicts, lists, strings and numbers (floats; the file written by
-    :func:`save_case` keeps the exact decimals of the SI values in mm and um).
+    **Returns:** nested dicts, lists, strings and numbers (floats chosen so that
+    :func:`case_from_dict` gets every SI value back exactly where a float can say it; the
+    text that :func:`save_case` writes is exact for every value).
     """
-    return _plain(_case_to_exact_dict(case))
+    return {"jaxgear_version": FORMAT_VERSION, **_to_toml_value(case, exact=False)}
 
 
 def _case_to_exact_dict(case: Case) -> dict:
