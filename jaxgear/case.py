@@ -177,6 +177,11 @@ class ElementSpec:
         return super().__new__(cls)
 
     @classmethod
+    def type_names(cls) -> tuple[str, ...]:
+        """The names a case file may give this concrete type: `type_name`, then its own aliases."""
+        return (cls.type_name, *vars(cls).get("type_aliases", ()))
+
+    @classmethod
     def spec_types(cls) -> dict[str, type]:
         """The concrete types at or below `cls`, by type name (sorted).
 
@@ -190,7 +195,7 @@ class ElementSpec:
             c = stack.pop()
             stack.extend(c.__subclasses__())
             if "type_name" in vars(c):
-                for name in (c.type_name, *vars(c).get("type_aliases", ())):
+                for name in c.type_names():
                     if name in claimed and claimed[name] is not c:
                         raise TypeError(f"{cls.family} type name {name!r} is claimed by both "
                                         f"{claimed[name].__qualname__} and {c.__qualname__}")
@@ -211,7 +216,7 @@ class ElementSpec:
         if name is None:
             name = cls.default_type
         types = cls.spec_types()
-        by_name = {n: c for c in types.values() for n in (c.type_name, *c.type_aliases)}
+        by_name = {n: c for c in types.values() for n in c.type_names()}
         if isinstance(name, str) and name in by_name:
             return by_name[name]
         known = ", ".join(repr(n) for n in types)

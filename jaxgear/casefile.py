@@ -471,7 +471,7 @@ def _reference_table(cls, title: str) -> list[str]:
     lines = [f"## {title}", "", summary, "",
              "| key | meaning | default |", "|---|---|---|"]
     if issubclass(cls, ElementSpec):
-        names = ", ".join(f"`{n!r}`".replace("'", '"') for n in (cls.type_name, *cls.type_aliases))
+        names = ", ".join(f"`{n!r}`".replace("'", '"') for n in cls.type_names())
         default = " (the default)" if cls.type_name == cls.default_type else ""
         lines.append(f"| `type` | {names}{default} | {'optional' if default else 'required'} |")
     for f in dataclasses.fields(cls):

@@ -246,3 +246,20 @@ def test_unit_conversion_round_trips_random_values_exactly(tmp_path):
     p = tmp_path / "r.toml"
     save_case(case, p)
     assert load_case(p) == case
+
+
+def test_subclass_of_a_concrete_type_does_not_inherit_its_names():
+    @dataclasses.dataclass(frozen=True)
+    class Family(jg.case.ElementSpec):
+        family = "widget"
+        type_name = "a"
+        type_aliases = ("A",)
+
+    @dataclasses.dataclass(frozen=True)
+    class Special(Family):
+        type_name = "b"
+
+    assert Family.spec_type("A") is Family and Family.spec_type("b") is Special
+    assert Special.type_names() == ("b",)
+    with pytest.raises(CaseError, match=r"unknown widget type 'B'; known types are 'a', 'b' \(did you mean 'b'\?\)"):
+        Family.spec_type("B")
