@@ -661,6 +661,10 @@ class Case:
         names = [b.name for b in self.bearings]
         if len(set(names)) != len(names):
             _err(self, "bearings", names, "bearing names must be unique")
+        for which in ("driving", "driven"):
+            if not any(b.shaft == which for b in self.bearings):
+                _err(self, "bearings", names,
+                     f"no bearing holds the {which} shaft; every shaft needs at least one")
         for i, b in enumerate(self.bearings):
             shaft = self.driving_shaft if b.shaft == "driving" else self.driven_shaft
             if b.shaft_node not in [n.name for n in shaft.nodes]:

@@ -190,6 +190,7 @@ def test_floating_bearings_and_rigid_casing_load_from_toml(tmp_path):
     [
         (lambda b: b[:0], r"Case\.bearings = \(\): a case needs at least one bearing"),
         (lambda b: (*b, b[0]), r"Case\.bearings = \[.*\]: bearing names must be unique"),
+        (lambda b: b[:2], r"Case\.bearings = \['bearing1', 'bearing2'\]: no bearing holds the driven shaft"),
         (lambda b: (dataclasses.replace(b[0], k_radial=0.0), *b[1:]),
          r"Bearing\.k_radial = 0\.0: must be a finite number > 0"),
         (lambda b: (dataclasses.replace(b[0], k_axial=-1.0), *b[1:]),
