@@ -380,9 +380,6 @@ class Shaft:
                 return n
         raise CaseError(f"Shaft {self.name!r} has no condensation node of kind {kind!r}")
 
-    def nodes_of(self, kind: str) -> tuple[Node, ...]:
-        return tuple(n for n in self.nodes if n.kind == kind)
-
 
 @dataclass(frozen=True)
 class GearPair:
