@@ -667,10 +667,14 @@ class Case:
             if b.shaft_node not in [n.name for n in shaft.nodes]:
                 _err(self, f"bearings[{i}].shaft_node", b.shaft_node,
                      f"no such node on shaft {shaft.name!r}; nodes are {[n.name for n in shaft.nodes]}")
-        for s, kinds in ((self.driving_shaft, ("gear_mesh", "power_input")),
-                         (self.driven_shaft, ("gear_mesh", "power_output"))):
+        for attr, kinds in (("driving_shaft", ("gear_mesh", "power_input")),
+                            ("driven_shaft", ("gear_mesh", "power_output"))):
+            have = [n.kind for n in getattr(self, attr).nodes]
             for k in kinds:
-                s.node(k)
+                if k not in have:
+                    _err(self, f"{attr}.nodes", [n.name for n in getattr(self, attr).nodes],
+                         f"no condensation node of kind {k!r}; the {attr.split('_')[0]} shaft "
+                         f"needs one")
         try:
             self.casing.check_bearings(self.bearings)
         except CaseError as e:

@@ -105,6 +105,13 @@ def test_missing_file():
         load_case("nope.toml")
 
 
+def test_shaft_without_a_power_node(tmp_path):
+    p = _write_modified(tmp_path, 'kind = "power_input"', 'kind = "measurement"')
+    with pytest.raises(CaseError, match=r"bad\.toml: driving_shaft\.nodes = \['input', .*\]: no condensation "
+                       r"node of kind 'power_input'; the driving shaft needs one$"):
+        load_case(p)
+
+
 def test_missing_field(tmp_path):
     p = _write_modified(tmp_path, "teeth1 = 17\n", "")
     with pytest.raises(CaseError, match=r"gear_pair: missing field 'teeth1'"):
