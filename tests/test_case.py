@@ -271,3 +271,24 @@ def test_subclass_of_a_concrete_type_does_not_inherit_its_names():
     assert Special.type_names() == ("b",)
     with pytest.raises(CaseError, match=r"unknown widget type 'B'; known types are 'a', 'b' \(did you mean 'b'\?\)"):
         Family.spec_type("B")
+
+
+@pytest.mark.parametrize(
+    "casing",
+    [
+        jg.RigidCasing(),
+        jg.MeshCasing(path="housing.msh", bore_node_sets=("s1", "s2", "s3", "s4"),
+                      measurement_node_set="acc", fixed_node_set="feet"),
+        jg.MatrixCasing(K_path="K.mtx", M_path="M.mtx",
+                        node_names=("bearing1", "bearing2", "bearing3", "bearing4", "acc"),
+                        node_kinds=("bearing",) * 4 + ("measurement",),
+                        node_positions=tuple(0.001 * i for i in range(15))),
+    ],
+    ids=lambda c: c.type_name,
+)
+def test_every_casing_type_round_trips(casing, tmp_path):
+    case = dataclasses.replace(jg.cases.centrifuge_rig(), casing=casing)
+    p = tmp_path / "c.toml"
+    save_case(case, p)
+    assert load_case(p) == case
+    assert f'[casing]\ntype = "{casing.type_name}"\n' in p.read_text()
