@@ -11,9 +11,11 @@ from . import cases as cases
 from .bearing import LinearBearing as LinearBearing
 from .case import (
     Bearing as Bearing,
+    BearingSpec as BearingSpec,
     BoxCasing as BoxCasing,
     Case as Case,
     CaseError as CaseError,
+    CasingSpec as CasingSpec,
     Disk as Disk,
     GearPair as GearPair,
     Material as Material,
@@ -21,12 +23,12 @@ from .case import (
     MeshCasing as MeshCasing,
     Node as Node,
     Operating as Operating,
+    RigidCasing as RigidCasing,
     Settings as Settings,
     Shaft as Shaft,
     ShaftSegment as ShaftSegment,
-    load_case as load_case,
-    save_case as save_case,
 )
+from .casefile import load_case as load_case, save_case as save_case
 from .gearbox import Gearbox as Gearbox, build as build
 from .maneuver import (
     AbstractManeuver as AbstractManeuver,

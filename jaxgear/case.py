@@ -1,92 +1,113 @@
 """The case data model: plain, validated, immutable data describing one gearbox.
 
 A :class:`Case` says everything :func:`jaxgear.build` needs: the two gear shafts (stepped
-Timoshenko shafts with disks and condensation nodes), the gear pair, the four bearings, the
-casing, the operating point and the solver/output settings (MODEL.md §1–§8, DESIGN.md).
+Timoshenko shafts with disks and condensation nodes), the gear pair, the bearings, the
+casing, the operating point and the solver/output settings (docs/case-file.md).
 
-Everything in a `Case` is SI (m, kg, s, N, Pa, rad). Case *files* (TOML) use engineering units
-at the edge: each field that has a unit is written with the unit as a key suffix
-(``length_mm = 40.0``, ``speed_rpm = 1500.0``), converted once to SI by :func:`load_case` and
-back by :func:`save_case`. The unit of every field is in its metadata (``unit``), which is also
-what :func:`case_reference` prints, so the file format documentation is generated from the data
-model itself.
+Everything in a `Case` is SI (m, kg, s, N, Pa, rad). Each field that has a unit names it in
+its metadata (``unit``); case *files* (TOML, read and written by :mod:`jaxgear.casefile`)
+write that unit as a key suffix (``length_mm = 40.0``, ``speed_rpm = 1500.0``) and convert at
+the edge. This module does no file I/O.
 
 Validation happens at construction: every class checks its fields in ``__post_init__`` and
-raises ``ValueError`` naming the class, the field, the value and what was expected.
+raises :class:`CaseError` naming the class, the field, the value and what was expected.
 """
+
+# Fields are declared with `_f`, a thin wrapper of `dataclasses.field` that adds the unit and
+# doc metadata; it returns a fresh Field each call, which is what RUF009 guards against.
+# ruff: noqa: RUF009
 
 from __future__ import annotations
 
 import dataclasses
-import json
+import difflib
 import math
-import pathlib
-import re
-import tomllib
 from dataclasses import dataclass, field
-from typing import Any, get_args, get_origin, get_type_hints
+from typing import Any, ClassVar, get_args, get_origin, get_type_hints
 
-from . import units as _u
 from .substructure import NODE_KINDS
 
 __all__ = [
-    "Material",
-    "ShaftSegment",
-    "Disk",
-    "Node",
-    "Shaft",
-    "GearPair",
     "Bearing",
+    "BearingSpec",
     "BoxCasing",
-    "MatrixCasing",
-    "MeshCasing",
-    "Operating",
-    "Settings",
     "Case",
     "CaseError",
-    "load_case",
-    "save_case",
-    "case_to_toml",
-    "case_to_dict",
-    "case_from_dict",
-    "case_reference",
+    "CasingSpec",
+    "Disk",
+    "ElementSpec",
+    "GearPair",
+    "Material",
+    "MatrixCasing",
+    "MeshCasing",
+    "Node",
+    "Operating",
+    "RigidCasing",
+    "Settings",
+    "Shaft",
+    "ShaftSegment",
 ]
 
-FORMAT_VERSION = 1
-
-# unit name -> factor to SI
-UNITS: dict[str, float] = {
-    "m": 1.0,
-    "mm": _u.MM,
-    "um": _u.UM,
-    "deg": _u.DEG,
-    "rpm": _u.RPM,
-    "kW": _u.KW,
-    "GPa": _u.GPA,
-    "kg": 1.0,
-    "kg_m2": 1.0,
-    "kg_m3": 1.0,
-    "N_per_m": 1.0,
-    "Nm_per_rad": 1.0,
-    "Ns_per_m": 1.0,
-    "Nms_per_rad": 1.0,
-    "Nm": 1.0,
-    "s": 1.0,
-    "Hz": 1.0,
-    "g": _u.G0,
-}
-
-
 class CaseError(ValueError):
-    """A case (or case file) is invalid. The message names the field and the value."""
+    """A case (or case file) is invalid. The message names the field and the value.
+
+    Raised by the data model's validation, it also carries what it is about, so that the case
+    file reader can say it again in the file's own keys and units
+    (``operating.speed_rpm = 0: must be a finite number > 0``):
+
+    - `owner`: the class whose field is wrong (None for a plain message);
+    - `field`: the field's path below `owner` (``"speed"``, ``"nodes[2].z"``, ``"casing.size"``);
+    - `value`: the wrong value (SI);
+    - `expected`: what was expected, with ``{name}`` placeholders for the quantities in `refs`;
+    - `refs`: ``{name: (SI value, case-file unit or None)}``.
+    """
+
+    def __init__(self, message: str, *, owner: type | None = None, field: str | None = None,
+                 value: Any = None, expected: str = "",
+                 refs: dict[str, tuple[float, str | None]] | None = None):
+        super().__init__(message)
+        self.owner = owner
+        self.field = field
+        self.value = value
+        self.expected = expected
+        self.refs = dict(refs or {})
+
+    def within(self, owner: type, prefix: str) -> CaseError:
+        """The same error seen from `owner`, whose field `prefix` holds the erring object."""
+        if self.field is None:
+            return CaseError(f"{owner.__name__}.{prefix}: {self}")
+        return _error(owner, f"{prefix}.{self.field}", self.value, self.expected, self.refs)
+
+
+# SI unit of each case-file unit, for messages about values given in SI (the Python API)
+def _si_unit(unit: str | None) -> str:
+    si = {"mm": "m", "um": "m", "deg": "rad", "rpm": "rad/s", "kW": "W", "GPa": "Pa",
+          "g": "m/s^2", "kg_m2": "kg m^2", "kg_m3": "kg/m^3", "N_per_m": "N/m",
+          "Nm_per_rad": "N m/rad", "Ns_per_m": "N s/m", "Nms_per_rad": "N m s/rad",
+          "Nm": "N m"}
+    return si.get(unit, unit or "")
+
+
+def _error(owner: type, field: str, value: Any, expected: str,
+           refs: dict[str, tuple[float, str | None]]) -> CaseError:
+    text = expected
+    if refs:
+        # a quantity named after a field of `owner` is said as "name = value unit"
+        names = {f.name for f in dataclasses.fields(owner)} if dataclasses.is_dataclass(owner) else set()
+        text = expected.format(**{
+            k: (f"{k} = " if k in names else "") + f"{v:.4g} {_si_unit(u)}".rstrip()
+            for k, (v, u) in refs.items()})
+    return CaseError(f"{owner.__name__}.{field} = {value!r}: {text}", owner=owner, field=field,
+                     value=value, expected=expected, refs=refs)
 
 
 def _f(unit: str | None = None, doc: str = "", **kw) -> Any:
     return field(metadata={"unit": unit, "doc": doc}, **kw)
 
 
-def _err(obj, name, value, expected):
-    raise CaseError(f"{type(obj).__name__}.{name} = {value!r}: {expected}")
+def _err(obj, name, value, expected, **refs):
+    """Raise the CaseError of field `name` of `obj` (refs: name=(SI value, file unit))."""
+    raise _error(type(obj), name, value, expected, refs)
 
 
 def _positive(obj, *names):
@@ -131,6 +152,119 @@ def _coerce_floats(obj):
             )
 
 
+class ElementSpec:
+    """Base of the case-side element families that a case file selects by ``type = "..."``.
+
+    A *family* (:class:`CasingSpec`, :class:`BearingSpec`, ...) is an abstract subclass that
+    sets `family` (its name in messages) and `default_type` (the type a case file gets when it
+    gives no ``type`` key). A concrete element type is a frozen dataclass below its family
+    that sets the class attribute `type_name` (and, optionally, `type_aliases`: other names
+    accepted on reading). The registry is the class tree itself: :meth:`spec_types` finds
+    every concrete subclass, so an element type defined anywhere (a test file, a user module)
+    is readable from a case file as soon as its class exists. Only concrete types (those that
+    set `type_name` themselves) can be instantiated.
+    """
+
+    family: ClassVar[str] = "element"
+    default_type: ClassVar[str | None] = None
+    type_name: ClassVar[str]
+    type_aliases: ClassVar[tuple[str, ...]] = ()
+
+    def __new__(cls, *args: Any, **kwargs: Any):
+        if "type_name" not in vars(cls):
+            raise TypeError(f"{cls.__name__} is abstract; use one of its types "
+                            f"{sorted(cls.spec_types())}")
+        return super().__new__(cls)
+
+    @classmethod
+    def type_names(cls) -> tuple[str, ...]:
+        """The names a case file may give this concrete type: `type_name`, then its own aliases."""
+        return (cls.type_name, *vars(cls).get("type_aliases", ()))
+
+    @classmethod
+    def spec_types(cls) -> dict[str, type]:
+        """The concrete types at or below `cls`, by type name (sorted).
+
+        **Returns:** a new dict ``{type_name: class}``; raises `TypeError` if two classes
+        claim the same name or alias.
+        """
+        out: dict[str, type] = {}
+        claimed: dict[str, type] = {}
+        stack = [cls]
+        while stack:
+            c = stack.pop()
+            stack.extend(c.__subclasses__())
+            if "type_name" in vars(c):
+                for name in c.type_names():
+                    if name in claimed and claimed[name] is not c:
+                        raise TypeError(f"{cls.family} type name {name!r} is claimed by both "
+                                        f"{claimed[name].__qualname__} and {c.__qualname__}")
+                    claimed[name] = c
+                out[c.type_name] = c
+        return dict(sorted(out.items()))
+
+    @classmethod
+    def spec_type(cls, name: str | None = None) -> type:
+        """The concrete type called `name` (a type name or an alias; None: the default type).
+
+        **Arguments:**
+        - `name`: the ``type = "..."`` value of a case file.
+
+        **Returns:** the class. An unknown name raises :class:`CaseError` listing the known
+        names, with a "did you mean" suggestion when one is close.
+        """
+        if name is None:
+            name = cls.default_type
+        types = cls.spec_types()
+        by_name = {n: c for c in types.values() for n in c.type_names()}
+        if isinstance(name, str) and name in by_name:
+            return by_name[name]
+        known = ", ".join(repr(n) for n in types)
+        msg = f"unknown {cls.family} type {name!r}; known types are {known}"
+        if isinstance(name, str):
+            lower = {n.lower(): n for n in by_name}
+            close = difflib.get_close_matches(name.lower(), list(lower), n=1, cutoff=0.6)
+            if close:
+                msg += f" (did you mean {by_name[lower[close[0]]].type_name!r}?)"
+        raise CaseError(msg)
+
+
+class CasingSpec(ElementSpec):
+    """Abstract casing: what the bearings' outer races sit in (docs/casing.md).
+
+    Concrete types: :class:`BoxCasing` (``"box"``), :class:`MeshCasing` (``"mesh"``),
+    :class:`MatrixCasing` (``"matrix"``), :class:`RigidCasing` (``"rigid"``).
+    """
+
+    family = "casing"
+    default_type = "box"
+
+    def check_bearings(self, bearings: tuple[BearingSpec, ...]) -> None:
+        """Raise :class:`CaseError` if this casing cannot carry `bearings` (default: any)."""
+
+
+@dataclass(frozen=True)
+class BearingSpec(ElementSpec):
+    """Abstract bearing: joins a shaft journal node to a casing bore node (docs/bearings.md).
+
+    The fields here are common to every bearing type; concrete types add their own.
+    Concrete types: :class:`Bearing` (``"linear"``, the default when ``type`` is absent).
+    """
+
+    family: ClassVar[str] = "bearing"
+    default_type: ClassVar[str | None] = "linear"
+
+    name: str = _f(doc="label")
+    shaft: str = _f(doc="'driving' or 'driven'")
+    shaft_node: str = _f(doc="journal node name on the shaft")
+    casing_node: str = _f(doc="bore node name on the casing")
+
+    def __post_init__(self):
+        if self.shaft not in ("driving", "driven"):
+            _err(self, "shaft", self.shaft, "expected 'driving' or 'driven'")
+
+
+
 @dataclass(frozen=True)
 class Material:
     """Isotropic linear-elastic material."""
@@ -160,7 +294,8 @@ class ShaftSegment:
         _positive(self, "length", "d_outer")
         _nonneg(self, "d_inner")
         if self.d_inner >= self.d_outer:
-            _err(self, "d_inner", self.d_inner, f"must be smaller than d_outer={self.d_outer!r} m")
+            _err(self, "d_inner", self.d_inner, "must be smaller than {d_outer}",
+                 d_outer=(self.d_outer, "mm"))
 
 
 @dataclass(frozen=True)
@@ -181,7 +316,7 @@ class Disk:
 
 @dataclass(frozen=True)
 class Node:
-    """A condensation node of a shaft (MODEL.md §2.4), at an axial position."""
+    """A condensation node of a shaft (docs/shafts.md), at an axial position."""
 
     name: str = _f(doc="label, unique within the shaft")
     kind: str = _f(doc=f"one of {', '.join(NODE_KINDS)}")
@@ -200,8 +335,9 @@ class Shaft:
     """A stepped gear shaft: segments from its start, disks, and condensation nodes.
 
     The shaft axis is parallel to body z; the driving shaft's passes through the origin, the
-    driven shaft's through the centre-distance point (MODEL.md §1). Axial positions `z` of
-    disks and nodes are measured from the shaft start, which sits at body `z = z_start`.
+    driven shaft's through the centre-distance point (docs/conventions.md). Axial positions
+    `z` of disks and nodes are measured from the shaft start, which sits at body
+    `z = z_start`.
     """
 
     name: str = _f(doc="label")
@@ -224,12 +360,14 @@ class Shaft:
         if len(set(names)) != len(names):
             _err(self, "nodes", names, "condensation node names must be unique")
         total = self.length
-        for n in self.nodes:
+        for i, n in enumerate(self.nodes):
             if n.z > total + 1e-12:
-                _err(self, f"nodes[{n.name!r}].z", n.z, f"lies beyond the shaft end at {total} m")
-        for d in self.disks:
+                _err(self, f"nodes[{i}].z", n.z, f"node {n.name!r} lies beyond the shaft end at {{end}}",
+                     end=(total, "mm"))
+        for i, d in enumerate(self.disks):
             if d.z > total + 1e-12:
-                _err(self, f"disks[{d.name!r}].z", d.z, f"lies beyond the shaft end at {total} m")
+                _err(self, f"disks[{i}].z", d.z, f"disk {d.name!r} lies beyond the shaft end at {{end}}",
+                     end=(total, "mm"))
 
     @property
     def length(self) -> float:
@@ -242,13 +380,10 @@ class Shaft:
                 return n
         raise CaseError(f"Shaft {self.name!r} has no condensation node of kind {kind!r}")
 
-    def nodes_of(self, kind: str) -> tuple[Node, ...]:
-        return tuple(n for n in self.nodes if n.kind == kind)
-
 
 @dataclass(frozen=True)
 class GearPair:
-    """A parallel-axis involute gear pair (ISO 21771) and its mesh settings (MODEL.md §3)."""
+    """A parallel-axis involute gear pair (ISO 21771) and its mesh settings (docs/gear-mesh.md)."""
 
     module_n: float = _f("mm", "normal module m_n")
     pressure_angle_n: float = _f("deg", "normal pressure angle alpha_n")
@@ -306,20 +441,18 @@ class GearPair:
 
 
 @dataclass(frozen=True)
-class Bearing:
-    """A rolling bearing joining a shaft journal node to a casing bore node (MODEL.md §4).
+class Bearing(BearingSpec):
+    """A linear bearing (``type = "linear"``): constant 6x6 stiffness and damping (docs/bearings.md).
 
     Stiffness and damping are diagonal in the body frame: radial (x and y), axial (z), tilting
     (θx, θy); θz is free (no torsional stiffness) unless `k_torsion` > 0.
     """
 
-    name: str = _f(doc="label")
-    shaft: str = _f(doc="'driving' or 'driven'")
-    shaft_node: str = _f(doc="journal node name on the shaft")
-    casing_node: str = _f(doc="bore node name on the casing")
+    type_name = "linear"
+
     k_radial: float = _f("N_per_m", "radial stiffness (x and y)")
-    k_axial: float = _f("N_per_m", "axial stiffness (z)")
-    k_tilt: float = _f("Nm_per_rad", "tilting stiffness (θx and θy)")
+    k_axial: float = _f("N_per_m", "axial stiffness (z); 0 = floating bearing")
+    k_tilt: float = _f("Nm_per_rad", "tilting stiffness (θx and θy); 0 = self-aligning")
     k_torsion: float = _f("Nm_per_rad", "torsional stiffness (θz), normally 0", default=0.0)
     c_radial: float = _f("Ns_per_m", "radial damping", default=0.0)
     c_axial: float = _f("Ns_per_m", "axial damping", default=0.0)
@@ -327,15 +460,16 @@ class Bearing:
 
     def __post_init__(self):
         _coerce_floats(self)
-        _positive(self, "k_radial", "k_axial")
-        _nonneg(self, "k_tilt", "k_torsion", "c_radial", "c_axial", "c_tilt")
-        if self.shaft not in ("driving", "driven"):
-            _err(self, "shaft", self.shaft, "expected 'driving' or 'driven'")
+        BearingSpec.__post_init__(self)
+        _positive(self, "k_radial")
+        # k_axial = 0 is a floating bearing (the shaft slides axially in it), k_tilt = 0 a
+        # self-aligning one: the normal locating/floating arrangement.
+        _nonneg(self, "k_axial", "k_tilt", "k_torsion", "c_radial", "c_axial", "c_tilt")
 
 
 @dataclass(frozen=True)
-class BoxCasing:
-    """A parametric hollow box casing meshed with solid elements (MODEL.md §2.2).
+class BoxCasing(CasingSpec):
+    """A parametric hollow box casing meshed with solid elements (``type = "box"``).
 
     The bearing bores sit in the two end walls (normal to z) at the shaft axes; the bore
     centres are taken from the shafts' bearing nodes. Mounting feet on the bottom face are fixed.
@@ -351,6 +485,9 @@ class BoxCasing:
     material: Material = _f(doc="casing material",
                             default_factory=lambda: Material("aluminium", 71e9, 0.33, 2800.0))
     mesh_size: float = _f("mm", "target element size", default=0.02)
+
+    type_name = "box"
+    type_aliases = ("BoxCasing",)
 
     def __post_init__(self):
         _coerce_floats(self)
@@ -369,10 +506,16 @@ class BoxCasing:
         if 2 * self.end_wall >= self.size[2]:
             _err(self, "end_wall", self.end_wall, "must be less than half the box length")
 
+    def check_bearings(self, bearings: tuple[BearingSpec, ...]) -> None:
+        """One bore radius per bearing."""
+        if len(self.bore_radii) != len(bearings):
+            _err(self, "bore_radii", self.bore_radii,
+                 f"needs {len(bearings)} radii (one per bearing)")
+
 
 @dataclass(frozen=True)
-class MatrixCasing:
-    """An already-reduced casing: K and M (Matrix Market) at named 6-DOF nodes."""
+class MatrixCasing(CasingSpec):
+    """An already-reduced casing: K and M (Matrix Market) at named 6-DOF nodes (``type = "matrix"``)."""
 
     K_path: str = _f(doc="Matrix Market file of the reduced stiffness")
     M_path: str = _f(doc="Matrix Market file of the reduced mass")
@@ -380,20 +523,30 @@ class MatrixCasing:
     node_kinds: tuple[str, ...] = _f(doc="node kinds ('bearing', 'measurement')")
     node_positions: tuple[float, ...] = _f("mm", "node positions, flattened (x, y, z) per node")
 
+    type_name = "matrix"
+    type_aliases = ("MatrixCasing",)
+
+    def check_bearings(self, bearings: tuple[BearingSpec, ...]) -> None:
+        """Every bearing's `casing_node` is one of the matrix nodes."""
+        for b in bearings:
+            if b.casing_node not in self.node_names:
+                _err(self, "node_names", self.node_names,
+                     f"has no node {b.casing_node!r} for bearing {b.name!r}")
+
     def __post_init__(self):
         _coerce_floats(self)
         if len(self.node_kinds) != len(self.node_names):
             _err(self, "node_kinds", self.node_kinds, "needs one kind per node name")
         if len(self.node_positions) != 3 * len(self.node_names):
             _err(self, "node_positions", self.node_positions, "needs 3 values per node")
-        for k in self.node_kinds:
+        for i, k in enumerate(self.node_kinds):
             if k not in NODE_KINDS:
-                _err(self, "node_kinds", k, f"unknown node kind; expected one of {NODE_KINDS}")
+                _err(self, f"node_kinds[{i}]", k, f"unknown node kind; expected one of {NODE_KINDS}")
 
 
 @dataclass(frozen=True)
-class MeshCasing:
-    """A user casing mesh (any format meshio reads) with named node sets."""
+class MeshCasing(CasingSpec):
+    """A user casing mesh (any format meshio reads) with named node sets (``type = "mesh"``)."""
 
     path: str = _f(doc="mesh file")
     bore_node_sets: tuple[str, ...] = _f(doc="node-set name per bearing bore, in bearing order")
@@ -402,26 +555,60 @@ class MeshCasing:
     material: Material = _f(doc="casing material",
                             default_factory=lambda: Material("aluminium", 71e9, 0.33, 2800.0))
 
+    type_name = "mesh"
+    type_aliases = ("MeshCasing",)
+
+    def check_bearings(self, bearings: tuple[BearingSpec, ...]) -> None:
+        """One bore node set per bearing."""
+        if len(self.bore_node_sets) != len(bearings):
+            _err(self, "bore_node_sets", self.bore_node_sets,
+                 f"needs {len(bearings)} node sets (one per bearing)")
+
+
+@dataclass(frozen=True)
+class RigidCasing(CasingSpec):
+    """No casing FE: every bearing joins its shaft to rigid ground (``type = "rigid"``).
+
+    For quick studies of the shafts and the mesh alone. Each bearing's `casing_node` is then
+    only a label; there is no casing measurement point.
+    """
+
+    type_name = "rigid"
+
 
 @dataclass(frozen=True)
 class Operating:
-    """The operating point: input speed and power, and the driven machine (MODEL.md §6).
+    """The operating point: input speed and power, and the driven machine (docs/equations.md).
 
     The input torque `P / Ω_in` is applied at the driving shaft's power input node. The driven
     machine is a torsional coupling of stiffness `load_stiffness` from the power output node to
     the body; its static twist carries the load torque, so the mean mesh force carries the
-    transmitted torque and the drivetrain has no free rigid-body rotation (DOCS: gearbox.py).
+    transmitted torque and the drivetrain has no free rigid-body rotation (docs/equations.md).
+
+    `load_factor` is the overload of the case's default maneuver, level flight, in units of
+    g0 along body x, y and z: the body accelerates by `load_factor` on top of steady 1 g
+    flight, with gravity (1 g along body −y) always included. So `(0, 0, 0)` ("0 g") is 1 g
+    level flight, and the reference study's overload of `n` g is `(n, 0, 0)`, along body x
+    (docs/conventions.md, docs/maneuvers.md). In SI it is an acceleration, m/s².
     """
 
     speed: float = _f("rpm", "input (driving shaft) speed, positive about +z")
     power: float = _f("kW", "transmitted power")
     load_stiffness: float = _f("Nm_per_rad", "torsional stiffness of the load coupling", default=2e4)
     load_damping_ratio: float = _f(None, "damping ratio of the load coupling mode", default=0.1)
+    load_factor: tuple[float, ...] = _f(
+        "g", "overload of the default level-flight maneuver along body (x, y, z); "
+        "(0, 0, 0) = 1 g level flight, gravity included (docs/conventions.md)",
+        default=(0.0, 0.0, 0.0))
 
     def __post_init__(self):
         _coerce_floats(self)
         _positive(self, "speed", "load_stiffness")
         _nonneg(self, "power", "load_damping_ratio")
+        if len(self.load_factor) != 3:
+            _err(self, "load_factor", self.load_factor,
+                 f"needs 3 values (body x, y, z), got {len(self.load_factor)}")
+        _finite(self, "load_factor")
 
 
 @dataclass(frozen=True)
@@ -450,14 +637,15 @@ class Settings:
 
 @dataclass(frozen=True)
 class Case:
-    """A complete gearbox case (MODEL.md §8)."""
+    """A complete gearbox case: shafts, gear pair, bearings, casing, operating point, settings."""
 
     name: str = _f(doc="case name")
     driving_shaft: Shaft = _f(doc="driving gear shaft (pinion)")
     driven_shaft: Shaft = _f(doc="driven gear shaft (wheel)")
     gear_pair: GearPair = _f(doc="the gear pair")
-    bearings: tuple[Bearing, ...] = _f(doc="bearings 1..4 (DESIGN.md numbering)")
-    casing: BoxCasing | MatrixCasing | MeshCasing = _f(doc="casing")
+    bearings: tuple[BearingSpec, ...] = _f(
+        doc="bearings, any number per shaft; numbered 1, 2, ... in this order in outputs")
+    casing: CasingSpec = _f(doc="casing")
     operating: Operating = _f(doc="operating point")
     settings: Settings = _f(doc="solver and output settings", default_factory=Settings)
     description: str = _f(doc="free text: where each parameter comes from", default="")
@@ -465,284 +653,29 @@ class Case:
     def __post_init__(self):
         if isinstance(self.bearings, list):
             object.__setattr__(self, "bearings", tuple(self.bearings))
-        if len(self.bearings) != 4:
-            _err(self, "bearings", len(self.bearings), "exactly 4 bearings are expected")
+        if len(self.bearings) == 0:
+            _err(self, "bearings", self.bearings, "a case needs at least one bearing")
+        names = [b.name for b in self.bearings]
+        if len(set(names)) != len(names):
+            _err(self, "bearings", names, "bearing names must be unique")
+        for which in ("driving", "driven"):
+            if not any(b.shaft == which for b in self.bearings):
+                _err(self, "bearings", names,
+                     f"no bearing holds the {which} shaft; every shaft needs at least one")
         for i, b in enumerate(self.bearings):
             shaft = self.driving_shaft if b.shaft == "driving" else self.driven_shaft
             if b.shaft_node not in [n.name for n in shaft.nodes]:
                 _err(self, f"bearings[{i}].shaft_node", b.shaft_node,
                      f"no such node on shaft {shaft.name!r}; nodes are {[n.name for n in shaft.nodes]}")
-        for s, kinds in ((self.driving_shaft, ("gear_mesh", "power_input")),
-                         (self.driven_shaft, ("gear_mesh", "power_output"))):
+        for attr, kinds in (("driving_shaft", ("gear_mesh", "power_input")),
+                            ("driven_shaft", ("gear_mesh", "power_output"))):
+            have = [n.kind for n in getattr(self, attr).nodes]
             for k in kinds:
-                s.node(k)
-        if isinstance(self.casing, BoxCasing) and len(self.casing.bore_radii) != 4:
-            _err(self, "casing.bore_radii", self.casing.bore_radii, "needs 4 radii (one per bearing)")
-
-
-# --------------------------------------------------------------------------------------------
-# TOML I/O
-
-
-def _to_unit(v: float, fac: float) -> float:
-    """`v / fac`, nudged by a few ulps where needed so that `load_case` gets `v` back exactly."""
-    x = v / fac
-    if x * fac == v or not math.isfinite(x):
-        return x
-    for direction in (math.inf, -math.inf):
-        y = x
-        for _ in range(4):
-            y = math.nextafter(y, direction)
-            if y * fac == v:
-                return y
-    return x
-
-
-def _join(where: str, key: str) -> str:
-    return f"{where}.{key}" if where else key
-
-
-def _prefix(where: str) -> str:
-    return f"{where}: " if where else ""
-
-
-def _to_toml_value(obj) -> Any:
-    if dataclasses.is_dataclass(obj):
-        out: dict[str, Any] = {}
-        if isinstance(obj, (BoxCasing, MatrixCasing, MeshCasing)):
-            out["type"] = type(obj).__name__
-        for f in dataclasses.fields(obj):
-            v = getattr(obj, f.name)
-            unit = f.metadata.get("unit")
-            key = f"{f.name}_{unit}" if unit else f.name
-            if unit:
-                fac = UNITS[unit]
-                v = tuple(_to_unit(x, fac) for x in v) if isinstance(v, tuple) else _to_unit(v, fac)
-            out[key] = _to_toml_value(v)
-        return out
-    if isinstance(obj, tuple):
-        return [_to_toml_value(x) for x in obj]
-    return obj
-
-
-def case_to_dict(case: Case) -> dict:
-    """The case as a TOML-ready dict in engineering units (unit-suffixed keys)."""
-    d = _to_toml_value(case)
-    return {"jaxgear_version": FORMAT_VERSION, **d}
-
-
-def _field_key(f) -> str:
-    unit = f.metadata.get("unit")
-    return f"{f.name}_{unit}" if unit else f.name
-
-
-def _unknown_key_message(cls, key: str) -> str | None:
-    """If `key` is a known field written with the wrong (or no) unit suffix, say so."""
-    best = None
-    for f in dataclasses.fields(cls):
-        if key == f.name or key.startswith(f.name + "_"):
-            if best is None or len(f.name) > len(best.name):
-                best = f
-    if best is None or key == _field_key(best):
-        return None
-    unit = best.metadata.get("unit")
-    if unit:
-        return (f"field {best.name!r} is given in {unit}; write it as "
-                f"{_field_key(best)!r} (units: {', '.join(UNITS)})")
-    return f"field {best.name!r} has no unit; write it as {best.name!r}"
-
-
-def _from_dict(cls, data: dict, where: str):
-    if not isinstance(data, dict):
-        raise CaseError(f"{_prefix(where)}expected a table, got {data!r}")
-    hints = get_type_hints(cls)
-    data = dict(data)
-    kwargs = {}
-    data.pop("type", None)
-    for k in data:
-        if not isinstance(k, str) or k in [_field_key(f) for f in dataclasses.fields(cls)]:
-            continue
-        msg = _unknown_key_message(cls, k)
-        if msg is not None:
-            raise CaseError(f"{_join(where, k)}: wrong unit: {msg}")
-    for f in dataclasses.fields(cls):
-        unit = f.metadata.get("unit")
-        key = _field_key(f)
-        if key not in data:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise CaseError(f"{_prefix(where)}missing field {key!r}")
-            continue
-        v = data.pop(key)
-        t = hints[f.name]
-        kwargs[f.name] = _convert(t, v, unit, _join(where, key))
-    if data:
-        known = [_field_key(f) for f in dataclasses.fields(cls)]
-        raise CaseError(f"{_prefix(where)}unknown field(s) {sorted(data)} in {cls.__name__}; "
-                        f"known fields are {known}")
-    try:
-        return cls(**kwargs)
-    except CaseError as e:
-        raise CaseError(f"{_prefix(where)}{e}") from None
-    except TypeError as e:
-        raise CaseError(f"{_prefix(where)}{e}") from None
-
-
-def _convert(t, v, unit, where):
-    origin = get_origin(t)
-    if dataclasses.is_dataclass(t):
-        return _from_dict(t, v, where)
-    if origin is tuple:
-        if not isinstance(v, list):
-            raise CaseError(f"{where} = {v!r}: expected a list")
-        (et, *_) = get_args(t)
-        return tuple(_convert(et, x, unit, f"{where}[{i}]") for i, x in enumerate(v))
-    if t is BoxCasing | MatrixCasing | MeshCasing or str(t).startswith("jaxgear.case.BoxCasing"):
-        if not isinstance(v, dict):
-            raise CaseError(f"{where} = {v!r}: expected a table")
-        kind = v.get("type", "BoxCasing")
-        classes = {c.__name__: c for c in (BoxCasing, MatrixCasing, MeshCasing)}
-        if kind not in classes:
-            raise CaseError(f"{where}.type = {kind!r}: expected one of {sorted(classes)}")
-        return _from_dict(classes[kind], v, where)
-    if t is float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise CaseError(f"{where} = {v!r}: expected a number")
-        return float(v) * (UNITS[unit] if unit else 1.0)
-    if t is int:
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise CaseError(f"{where} = {v!r}: expected an integer")
-        return v
-    if t is str:
-        if not isinstance(v, str):
-            raise CaseError(f"{where} = {v!r}: expected a string")
-        return v
-    return v
-
-
-def case_from_dict(data: dict, where: str = "case") -> Case:
-    """Build a :class:`Case` from a dict in engineering units (the TOML layout).
-
-    Errors name the field by its path in the file (`gear_pair.module_n_mm`), after `where`.
-    """
-    data = dict(data)
-    version = data.pop("jaxgear_version", None)
-    if version is None:
-        raise CaseError(f"{_prefix(where)}missing 'jaxgear_version' stamp "
-                        f"(current: {FORMAT_VERSION})")
-    if version != FORMAT_VERSION:
-        raise CaseError(f"{_prefix(where)}jaxgear_version = {version!r} is not supported "
-                        f"(this jaxgear reads version {FORMAT_VERSION})")
-    try:
-        return _from_dict(Case, data, "")
-    except CaseError as e:
-        if not where:
-            raise
-        raise CaseError(f"{where}: {e}") from None
-
-
-def load_case(path: str | pathlib.Path) -> Case:
-    """Read a case from a TOML file (engineering units at the edge, see :func:`case_reference`).
-
-    Every error is a :class:`CaseError` whose message starts with the file name, then the
-    field path (`path.toml: gear_pair.module_n_mm = 'x': expected a number`).
-    """
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise CaseError(f"{path}: no such case file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise CaseError(f"{path}: malformed TOML: {e}") from None
-    return case_from_dict(data, where=str(path))
-
-
-def case_to_toml(case: Case) -> str:
-    """The case file text of `case` (what :func:`save_case` writes)."""
-    return _toml_dumps(case_to_dict(case))
-
-
-def save_case(case: Case, path: str | pathlib.Path) -> None:
-    """Write `case` as TOML; :func:`load_case` reads it back equal (exactly, float for float)."""
-    pathlib.Path(path).write_text(case_to_toml(case), encoding="utf-8")
-
-
-# A minimal TOML writer for the case layout (tables, arrays of tables, strings, numbers and
-# arrays of them), so that saving needs no dependency beyond the standard library's reader.
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def _toml_key(k: str) -> str:
-    return k if _BARE_KEY.match(k) else _toml_str(k)
-
-
-def _toml_str(s: str) -> str:
-    return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007F")
-
-
-def _toml_scalar(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return _toml_str(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_scalar(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} value {v!r} to TOML")
-
-
-def _is_table_array(v) -> bool:
-    return isinstance(v, list) and len(v) > 0 and all(isinstance(x, dict) for x in v)
-
-
-def _toml_table(d: dict, path: list[str], lines: list[str]) -> None:
-    for k, v in d.items():
-        if not isinstance(v, dict) and not _is_table_array(v):
-            lines.append(f"{_toml_key(k)} = {_toml_scalar(v)}")
-    for k, v in d.items():
-        sub = [*path, _toml_key(k)]
-        if isinstance(v, dict):
-            lines += ["", f"[{'.'.join(sub)}]"]
-            _toml_table(v, sub, lines)
-        elif _is_table_array(v):
-            for item in v:
-                lines += ["", f"[[{'.'.join(sub)}]]"]
-                _toml_table(item, sub, lines)
-
-
-def _toml_dumps(d: dict) -> str:
-    lines: list[str] = []
-    _toml_table(d, [], lines)
-    return "\n".join(lines) + "\n"
-
-
-def case_reference() -> str:
-    """A Markdown reference of every case-file field with its unit and meaning."""
-    lines = ["# Case file reference", "",
-             f"Every case file starts with `jaxgear_version = {FORMAT_VERSION}`. Keys carry their "
-             "unit as a suffix; values are converted to SI on load.", ""]
-    for cls in (Case, Shaft, ShaftSegment, Disk, Node, Material, GearPair, Bearing, BoxCasing,
-                MatrixCasing, MeshCasing, Operating, Settings):
-        lines += [f"## `{cls.__name__}`", "", (cls.__doc__ or "").strip().splitlines()[0], "",
-                  "| key | meaning | default |", "|---|---|---|"]
-        for f in dataclasses.fields(cls):
-            unit = f.metadata.get("unit")
-            key = f"{f.name}_{unit}" if unit else f.name
-            if f.default is not dataclasses.MISSING:
-                dv = f.default
-                if unit and isinstance(dv, float):
-                    dv = dv / UNITS[unit]
-                default = repr(dv)
-            elif f.default_factory is not dataclasses.MISSING:
-                default = "(table)"
-            else:
-                default = "required"
-            lines.append(f"| `{key}` | {f.metadata.get('doc', '')} | {default} |")
-        lines.append("")
-    return "\n".join(lines)
+                if k not in have:
+                    _err(self, f"{attr}.nodes", [n.name for n in getattr(self, attr).nodes],
+                         f"no condensation node of kind {k!r}; the {attr.split('_')[0]} shaft "
+                         f"needs one")
+        try:
+            self.casing.check_bearings(self.bearings)
+        except CaseError as e:
+            raise e.within(Case, "casing") from None
