@@ -59,7 +59,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=0.0035)
     ap.add_argument("--transient", type=float, default=0.002)
-    ap.add_argument("--metric", default="dte_rms")
+    ap.add_argument("--metric", default="dte_std")
     args = ap.parse_args()
 
     case = jg.cases.agb()

@@ -1,15 +1,25 @@
-"""The `jaxgear` command: run a case, sweep overloads, list the built-in cases (DESIGN.md).
+"""The `jaxgear` command: run a case, sweep overloads, list the built-in cases.
 
-    jaxgear run   [CASE.toml | builtin-name] [--overload G] [--out DIR]
+    jaxgear run   [CASE.toml | builtin-name] [--overload G | --load-factor NX,NY,NZ] [--out DIR]
     jaxgear sweep [CASE.toml | builtin-name] [--overloads -50:50:10] [--out DIR]
     jaxgear cases [--save DIR]
 
 With no CASE the built-in accessory-gearbox case (`agb`) runs. Settings come from the case's
 `[settings]` table; `--duration`, `--transient` (s), `--sample-rate` (Hz) and `--mesh-size`
-(mm, box casings) override them. Outputs (`summary.csv`, `results.nc`, PNG figures) are written
-to a temporary folder and moved into `--out` (default `out/`) only when all are written.
-Every error ends with exit code 2 (bad input) or 3 (solver failure) and one line on stderr
-naming the file, the field and the problem; `--debug` shows the traceback instead.
+(mm, box casings) override them. Outputs (`summary.csv`, `results.nc`, PNG figures; see
+docs/outputs.md) are written to a temporary folder and moved into `--out` (default `out/`)
+only when all are written; what an earlier run wrote there is removed first. Every error ends
+with exit code 2 (bad input) or 3 (solver failure or a state outside the model's validity)
+and one line on stderr naming the file or case, the field or quantity and the problem;
+`--debug` shows the traceback instead.
+
+`--version` and `--help` answer without importing JAX: this module imports only the standard
+library at import time. The computing commands enable float64 and JAX's persistent
+compilation cache (:func:`jaxgear.io.enable_compilation_cache`) here, at the entry point.
+
+Subcommands are registered in :data:`SUBCOMMANDS` (a list of :class:`Subcommand`); a feature
+module adds its command by appending one entry (its `add_arguments` and `run` functions
+import what they need lazily).
 """
 
 from __future__ import annotations
@@ -22,8 +32,10 @@ import pathlib
 import sys
 import time
 import warnings
+from collections.abc import Callable
 
-__all__ = ["main", "parse_overloads"]
+__all__ = ["main", "parse_overloads", "parse_load_factor", "Subcommand", "SUBCOMMANDS",
+           "CLIError", "EXIT_INPUT", "EXIT_SOLVER"]
 
 EXIT_INPUT = 2
 EXIT_SOLVER = 3
@@ -67,23 +79,38 @@ def parse_overloads(text: str) -> list[float]:
 # ------------------------------------------------------------------------------ arguments
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="jaxgear",
-        description="Differentiable gear-transmission dynamics under aircraft maneuvers.",
-        epilog="Run 'jaxgear COMMAND --help' for the options of a command.",
-    )
+@dataclasses.dataclass(frozen=True)
+class Subcommand:
+    """A `jaxgear` subcommand.
+
+    - `name`, `help`, `description`: as shown by `--help`.
+    - `add_arguments`: adds the command's own options to its parser (no heavy imports).
+    - `run`: `args -> exit code`; raise :class:`CLIError` for one-line failures.
+    - `parents`: shared option groups, from `"case"` (CASE, --out and the settings
+      overrides) and `"common"` (--quiet, --debug).
+    - `computes`: the command uses JAX: float64 and the compilation cache are enabled and
+      jaxgear warnings are printed once, before `run`.
+    """
+
+    name: str
+    help: str
+    description: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+    parents: tuple[str, ...] = ("case", "common")
+    computes: bool = True
+
+
+def _parent_parsers() -> dict[str, argparse.ArgumentParser]:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--quiet", action="store_true", help="no progress output")
     common.add_argument("--debug", action="store_true", help="show tracebacks on errors")
-    p.add_argument("--version", action="version", version=f"jaxgear {_version()}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
-
     solve = argparse.ArgumentParser(add_help=False)
     solve.add_argument("case", nargs="?", default="agb", metavar="CASE",
                        help="a case file (.toml) or a built-in case name (default: agb)")
     solve.add_argument("--out", default="out", metavar="DIR",
-                       help="output folder (default: out)")
+                       help="output folder (default: out); files an earlier jaxgear run wrote "
+                       "there are replaced, other files are kept")
     solve.add_argument("--duration", type=float, metavar="S",
                        help="kept window in s (default: the case's settings.duration_s)")
     solve.add_argument("--transient", type=float, metavar="S",
@@ -92,21 +119,54 @@ def _parser() -> argparse.ArgumentParser:
                        help="output sampling rate in Hz (default: settings.sample_rate_Hz)")
     solve.add_argument("--mesh-size", type=float, metavar="MM",
                        help="element size of a box casing in mm (default: casing.mesh_size_mm)")
+    return {"common": common, "case": solve}
 
-    r = sub.add_parser("run", parents=[solve, common], help="simulate one level-flight case",
-                       description="Simulate one level-flight overload case and write "
-                       "summary.csv, results.nc and figures.")
-    r.add_argument("--overload", type=float, default=0.0, metavar="G",
-                   help="overload along body x in g, on top of gravity (default: 0)")
-    s = sub.add_parser("sweep", parents=[solve, common], help="sweep level-flight overloads",
-                       description="Simulate a range of level-flight overloads in one "
-                       "vectorised program and write summary.csv, results.nc and figures.")
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="jaxgear",
+        description="Differentiable gear-transmission dynamics under aircraft maneuvers.",
+        epilog="Run 'jaxgear COMMAND --help' for the options of a command.",
+    )
+    p.add_argument("--version", action="version", version=f"jaxgear {_version()}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    parents = _parent_parsers()
+    for c in SUBCOMMANDS:
+        sp = sub.add_parser(c.name, parents=[parents[k] for k in c.parents], help=c.help,
+                            description=c.description)
+        c.add_arguments(sp)
+    return p
+
+
+def _run_arguments(r: argparse.ArgumentParser) -> None:
+    g = r.add_mutually_exclusive_group()
+    g.add_argument("--overload", type=float, default=None, metavar="G",
+                   help="overload along body x in g, on top of gravity: 0 is 1 g level flight "
+                   "(default: 0)")
+    g.add_argument("--load-factor", default=None, metavar="NX,NY,NZ",
+                   help="maneuver acceleration as a body-frame vector in g, on top of gravity "
+                   "(e.g. 0,0,5: 5 g along body z); --overload G is --load-factor G,0,0")
+
+
+def _sweep_arguments(s: argparse.ArgumentParser) -> None:
     s.add_argument("--overloads", default="-50:50:10", metavar="START:STOP:STEP",
                    help="overloads in g, stop inclusive, or a list a,b,c (default: -50:50:10)")
-    c = sub.add_parser("cases", parents=[common], help="list the built-in cases",
-                       description="List the built-in cases; --save writes them as case files.")
+
+
+def _cases_arguments(c: argparse.ArgumentParser) -> None:
     c.add_argument("--save", metavar="DIR", help="write every built-in case as DIR/NAME.toml")
-    return p
+
+
+def parse_load_factor(text: str) -> tuple[float, float, float]:
+    """`nx,ny,nz` in g (body frame) -> a 3-tuple of finite floats."""
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+        if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+            raise ValueError
+    except ValueError:
+        raise CLIError(f"--load-factor {text!r}: expected three numbers nx,ny,nz in g "
+                       "(body frame, e.g. 0,0,5)") from None
+    return vals  # type: ignore[return-value]
 
 
 def _version() -> str:
@@ -120,7 +180,8 @@ def _fix_negative_values(argv: list[str]) -> list[str]:
     out, i = [], 0
     while i < len(argv):
         a = argv[i]
-        if a in ("--overloads", "--overload") and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+        if (a in ("--overloads", "--overload", "--load-factor") and i + 1 < len(argv)
+                and argv[i + 1].startswith("-")):
             out.append(f"{a}={argv[i + 1]}")
             i += 2
             continue
@@ -235,17 +296,16 @@ class _Stages:
                   flush=True)
 
 
-def _table(rows: list[dict[str, float]]) -> str:
-    """A compact summary table in engineering units."""
-    cols = [
-        ("overload", "g", "overload_g", 1.0),
-        ("B1 rad", "kN", "bearing1_radial_mean", 1e-3),
-        ("B2 rad", "kN", "bearing2_radial_mean", 1e-3),
-        ("B3 rad", "kN", "bearing3_radial_mean", 1e-3),
-        ("B4 rad", "kN", "bearing4_radial_mean", 1e-3),
+def _table(rows: list[dict[str, float]], bearing_names: list[str]) -> str:
+    """A compact summary table in engineering units (bearings by the case's names)."""
+    cols = [("overload", "g", "overload_g", 1.0)]
+    cols += [(f"{n} rad", "kN", f"bearing{i}_radial_mean", 1e-3)
+             for i, n in enumerate(bearing_names, 1)]
+    cols += [
         ("Δa mean", "µm", "center_distance_offset_mean", 1e6),
         ("k_m mean", "N/µm", "mesh_stiffness_mean", 1e-6),
-        ("DTE rms", "µm", "dte_rms", 1e6),
+        ("DTE std", "µm", "dte_std", 1e6),
+        ("F_n mean", "kN", "mesh_force_normal_mean", 1e-3),
         ("σH mean", "MPa", "contact_stress_mean", 1e-6),
         ("acc rms", "g", "casing_accel_x_rms", 1.0 / 9.80665),
     ]
@@ -255,6 +315,107 @@ def _table(rows: list[dict[str, float]]) -> str:
     lines = ["  ".join(h.rjust(w[i]) for i, h in enumerate(head))]
     lines += ["  ".join(v.rjust(w[i]) for i, v in enumerate(b)) for b in body]
     return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------- validity
+
+
+def _mesh_m_n(case) -> float:
+    return float(case.gear_pair.module_n)
+
+
+def check_result(res, labels: list[str], source: str, case) -> None:
+    """Raise a one-line :class:`CLIError` (exit 3) if any case of `res` failed or left the model.
+
+    The one place where the CLI judges a result: the solver's result code, then non-finite
+    values anywhere in the response, then the validity ranges of the mesh model (centre-distance
+    offset within the stiffness fit range ±0.06 m_n; mesh stiffness, contact length and backlash
+    not negative).
+
+    **Arguments:**
+
+    - `res`: a :class:`jaxgear.Response`, batched or not.
+    - `labels`: one label per case ("overload 10 g", "load factor (0, 0, 5) g").
+    - `source`: the case's label (file name or built-in name).
+    - `case`: the :class:`jaxgear.Case` (for the module and max_steps in the messages).
+    """
+    import diffrax as dfx
+    import numpy as np
+
+    codes = np.atleast_1d(np.asarray(getattr(res.result, "_value", res.result)))
+    n = codes.shape[0]
+
+    def per_case(x):
+        return np.asarray(x, dtype=float).reshape(n, -1)
+
+    why = [None] * n
+    for i in range(n):
+        if codes[i] == int(dfx.RESULTS.max_steps_reached._value):
+            why[i] = (f"the step limit settings.max_steps = {case.settings.max_steps} was "
+                      "reached; raise max_steps in [settings] or shorten the duration")
+        elif codes[i] != 0:
+            why[i] = _one_line(dfx.RESULTS._index_to_message[int(codes[i])])
+    # non-finite values: name the first quantity where they appear
+    leaves = {"state": res.q, "velocity": res.qdot, "bearing loads": res.bearing_loads,
+              "casing acceleration": res.accel_measurement,
+              **{f"mesh {k.replace('_', ' ')}": v for k, v in res.mesh.items()}}
+    for name, x in leaves.items():
+        bad = ~np.all(np.isfinite(per_case(x)), axis=-1)
+        for i in np.flatnonzero(bad):
+            if why[i] is None:
+                why[i] = (f"the {name} became non-finite (NaN or inf): the state left the "
+                          "model's range")
+    m_n = _mesh_m_n(case)
+    da_max = 0.06 * m_n
+    mesh = {k: per_case(v) for k, v in res.mesh.items()}
+    for i in range(n):
+        if why[i] is not None:
+            continue
+        da = mesh["center_distance_offset"][i]
+        j = int(np.argmax(np.abs(da)))
+        if abs(da[j]) > da_max:
+            why[i] = (f"the centre-distance offset Δa reached {da[j] * 1e6:.4g} µm, outside "
+                      f"the mesh-stiffness fit range ±0.06 m_n = ±{da_max * 1e6:.4g} µm")
+            continue
+        for key, what, unit, fac in (("stiffness", "mesh stiffness", "N/µm", 1e-6),
+                                     ("contact_length", "contact length", "mm", 1e3),
+                                     ("backlash", "backlash half gap", "µm", 1e6)):
+            lo = float(np.min(mesh[key][i]))
+            if lo < 0.0:
+                why[i] = f"the {what} became negative ({lo * fac:.4g} {unit})"
+                break
+    bad = [i for i in range(n) if why[i] is not None]
+    if bad:
+        where = ", ".join(labels[j] for j in bad[:5]) + (" ..." if len(bad) > 5 else "")
+        raise CLIError(f"{source}: solver failure at {where}: {why[bad[0]]}", EXIT_SOLVER)
+
+
+def _solve_errors(source: str, what: str):
+    """Turn a runtime error raised inside the solve into one line (exit 3)."""
+    import equinox as eqx
+    import jax
+
+    @contextlib.contextmanager
+    def guard():
+        try:
+            yield
+        except (eqx.EquinoxRuntimeError, jax.errors.JaxRuntimeError, FloatingPointError) as e:
+            raise CLIError(f"{source}: solver failure at {what}: the state left the model's "
+                           f"range: {_runtime_message(e)}", EXIT_SOLVER) from None
+
+    return guard()
+
+
+def _runtime_message(e: BaseException) -> str:
+    """The message of a runtime error raised inside jit, without the stacks around it."""
+    import re
+
+    text = str(e)
+    m = re.search(r"EquinoxRuntimeError: (.*?)(?:\n\s*-{5,}|$)", text, re.S)
+    if m:
+        return _one_line(m.group(1))
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    return lines[0] if lines else type(e).__name__
 
 
 # ------------------------------------------------------------------------------- commands
@@ -271,10 +432,22 @@ def _prepare(args, n_stages: int):
     return case, source, out, stages
 
 
-def _build(case, source, stages):
+def _setup_jax() -> None:
+    """Float64 and the persistent compilation cache, for the computing commands only."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    from .io import enable_compilation_cache
+
+    enable_compilation_cache()
+
+
+def _progress(args) -> bool:
+    """A progress bar only on a terminal: in logs it would be carriage-return noise."""
+    return not args.quiet and sys.stderr.isatty()
+
+
+def _build(case, source, stages):
     from .case import CaseError
     from .gearbox import build
 
@@ -288,60 +461,71 @@ def _build(case, source, stages):
     return model
 
 
-def _check_solver(res, overloads, source, case):
-    import diffrax as dfx
-    import numpy as np
+def _bearing_names(case) -> list[str]:
+    return [b.name for b in case.bearings]
 
-    codes = np.atleast_1d(np.asarray(getattr(res.result, "_value", res.result)))
-    finite = np.atleast_1d(np.all(np.isfinite(np.asarray(res.q)).reshape(codes.shape[0], -1),
-                                  axis=-1))
-    bad = [i for i in range(codes.shape[0]) if codes[i] != 0 or not finite[i]]
-    if not bad:
-        return
-    i = bad[0]
-    where = ", ".join(f"{overloads[j]:g} g" for j in bad)
-    if codes[i] == int(dfx.RESULTS.max_steps_reached._value):
-        why = (f"the step limit settings.max_steps = {case.settings.max_steps} was reached; "
-               "raise max_steps in [settings] or shorten the duration")
-    elif codes[i] != 0:
-        why = _one_line(dfx.RESULTS._index_to_message[int(codes[i])])
-    else:
-        why = "the state became non-finite (unstable model: check damping and stiffness signs)"
-    raise CLIError(f"{source}: solver failure at overload {where}: {why}", EXIT_SOLVER)
+
+def _level_flight(load_factor_g: tuple[float, float, float]):
+    """The level-flight maneuver for a body-frame load factor (g) on top of gravity."""
+    import jax.numpy as jnp
+    import jax.tree_util as jtu
+
+    from .maneuver import GeneralManeuver, LevelFlight
+    from .units import G0
+
+    nx, ny, nz = load_factor_g
+    if ny == 0.0 and nz == 0.0:
+        return LevelFlight(accel=nx * G0)
+    return GeneralManeuver(acceleration=jtu.Partial(_constant, jnp.asarray(load_factor_g) * G0))
+
+
+def _constant(value, t):
+    return value
 
 
 def _cmd_run(args) -> int:
+    if args.load_factor is not None:
+        n = parse_load_factor(args.load_factor)
+        what = f"load factor ({n[0]:g}, {n[1]:g}, {n[2]:g}) g"
+    else:
+        g = 0.0 if args.overload is None else args.overload
+        if not math.isfinite(g):
+            raise CLIError(f"--overload {g!r}: expected a finite number of g")
+        n = (g, 0.0, 0.0)
+        what = f"overload {g:g} g"
     case, source, out, stages = _prepare(args, 4)
     model = _build(case, source, stages)
     from . import io, plot
-    from .maneuver import LevelFlight
     from .metrics import summarize
     from .solve import simulate
-    from .units import G0
 
-    stages.start(f"simulating {case.name} at {args.overload:g} g (compiles on first use)")
+    stages.start(f"simulating {case.name} at {what} (compiles on first use)")
     st = case.settings
-    res = simulate(model, LevelFlight(accel=args.overload * G0), throw=False,
-                   progress=not args.quiet, duration=st.duration, transient=st.transient,
-                   sample_rate=st.sample_rate)
-    _check_solver(res, [args.overload], source, case)
+    with _solve_errors(source, what):
+        res = simulate(model, _level_flight(n), throw=False, progress=_progress(args),
+                       duration=st.duration, transient=st.transient, sample_rate=st.sample_rate)
+        check_result(res, [what], source, case)
     stages.done(f"({int(res.num_steps)} steps)")
     stages.start("summarising and drawing figures")
-    rows = io.summary_rows(summarize(res), [args.overload])
-    ds = io.response_to_xarray(res, case=case, overload_g=args.overload)
-    figs = plot.run_figures(res, title=case.name)
+    rows = io.summary_rows(summarize(res), [n[0]])
+    ds = io.response_to_xarray(res, case=case, overload_g=n[0])
+    ds.attrs["load_factor_g"] = list(n)
+    figs = plot.run_figures(res, title=case.name, bearing_names=_bearing_names(case))
     stages.done()
-    return _write_and_report(out, rows, ds, figs, stages, args)
+    return _write_and_report(out, rows, ds, figs, stages, args, case)
 
 
-def _write_and_report(out, rows, ds, figs, stages, args) -> int:
+def _write_and_report(out, rows, ds, figs, stages, args, case) -> int:
     """Write the results atomically, print the summary table and where the files went."""
     from . import io
 
     stages.start(f"writing {out}/")
-    io.write_results(out, rows=rows, dataset=ds, figures=figs)
+    try:
+        io.write_results(out, rows=rows, dataset=ds, figures=figs)
+    except ValueError as e:
+        raise CLIError(f"--out {out}: {_one_line(e)}") from None
     stages.done()
-    print(_table(rows))
+    print(_table(rows, _bearing_names(case)))
     if not args.quiet:
         print(f"results in {out}/ (summary.csv, results.nc, {', '.join(f + '.png' for f in figs)})",
               file=sys.stderr)
@@ -360,16 +544,18 @@ def _cmd_sweep(args) -> int:
     stages.start(f"simulating {len(overloads)} overload cases of {case.name} in one vectorised "
                  "program (compiles on first use)")
     st = case.settings
-    sw = sweep(model, accel_g=jnp.asarray(overloads), throw=False, progress=not args.quiet,
-               duration=st.duration, transient=st.transient, sample_rate=st.sample_rate)
-    _check_solver(sw.responses, overloads, source, case)
+    labels = [f"overload {g:g} g" for g in overloads]
+    with _solve_errors(source, f"overloads {args.overloads}"):
+        sw = sweep(model, accel_g=jnp.asarray(overloads), throw=False, progress=_progress(args),
+                   duration=st.duration, transient=st.transient, sample_rate=st.sample_rate)
+        check_result(sw.responses, labels, source, case)
     stages.done()
     stages.start("summarising and drawing figures")
     rows = io.summary_rows(sw.summary, sw.overload_g)
-    ds = io.sweep_to_xarray(sw, case=case)
-    figs = plot.sweep_figures(sw, title=case.name)
+    ds = sw.to_xarray(case=case)
+    figs = plot.sweep_figures(sw, title=case.name, bearing_names=_bearing_names(case))
     stages.done()
-    return _write_and_report(out, rows, ds, figs, stages, args)
+    return _write_and_report(out, rows, ds, figs, stages, args, case)
 
 
 def _cmd_cases(args) -> int:
@@ -388,6 +574,22 @@ def _cmd_cases(args) -> int:
             print(f"wrote {', '.join(str(d / (n + '.toml')) for n in sorted(cases.BUILTIN))}",
                   file=sys.stderr)
     return 0
+
+
+#: The subcommands, in `--help` order. Feature modules add theirs here, e.g.
+#: `from ._cli_study import STUDY` then `SUBCOMMANDS.append(STUDY)` (wired by the coordinator).
+SUBCOMMANDS: list[Subcommand] = [
+    Subcommand("run", "simulate one level-flight case",
+               "Simulate one level-flight case (an overload along body x, or a load-factor "
+               "vector) and write summary.csv, results.nc and figures.", _run_arguments,
+               _cmd_run),
+    Subcommand("sweep", "sweep level-flight overloads",
+               "Simulate a range of level-flight overloads in one vectorised program and write "
+               "summary.csv, results.nc and figures.", _sweep_arguments, _cmd_sweep),
+    Subcommand("cases", "list the built-in cases",
+               "List the built-in cases; --save writes them as case files.", _cases_arguments,
+               _cmd_cases, parents=("common",), computes=False),
+]
 
 
 @contextlib.contextmanager
@@ -424,15 +626,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_INPUT
-    import matplotlib
-
-    matplotlib.use("Agg")
-    cmd = {"run": _cmd_run, "sweep": _cmd_sweep, "cases": _cmd_cases}[args.command]
+    cmd = next(c for c in SUBCOMMANDS if c.name == args.command)
     try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        if not cmd.computes:
+            return cmd.run(args)
+        _setup_jax()
         with _warnings_once():
-            return cmd(args)
+            return cmd.run(args)
     except CLIError as e:
-        if args.debug:
+        if getattr(args, "debug", False):
             raise
         print(f"jaxgear: error: {_one_line(e)}", file=sys.stderr)
         return e.code
@@ -440,7 +645,7 @@ def main(argv: list[str] | None = None) -> int:
         print("jaxgear: interrupted (no output written)", file=sys.stderr)
         return 130
     except Exception as e:  # anything unforeseen still ends in one line without --debug
-        if args.debug:
+        if getattr(args, "debug", False):
             raise
         print(f"jaxgear: error: {type(e).__name__}: {_one_line(e)} (run with --debug for the "
               "traceback)", file=sys.stderr)

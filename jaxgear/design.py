@@ -113,7 +113,7 @@ class EnvelopeObjective(eqx.Module):
     - `model`: a built :class:`jaxgear.Gearbox` (the baseline design).
     - `design`: a :class:`BoundedDesign`.
     - `accel_g`: the envelope, overloads along body x in g, shape `(n,)`.
-    - `metric`: a summary metric name (e.g. `"dte_rms"`, `"bearing1_radial_mean"`).
+    - `metric`: a summary metric name (e.g. `"dte_std"`, `"bearing1_radial_mean"`).
     - `temperature`: $\tau$ of the log-sum-exp, relative to the baseline worst case, > 0.
     - `penalty`: weight $w \ge 0$ of the mean relative parameter size.
     - `settings`: `simulate` keyword settings (`duration`, `transient`, `sample_rate`,
@@ -133,7 +133,7 @@ class EnvelopeObjective(eqx.Module):
 
     def __init__(self, model, design: BoundedDesign,
                  accel_g: Float[ArrayLike, " n"] | Sequence[float], *,
-                 metric: str = "dte_rms", temperature: float = 0.05, penalty: float = 0.0,
+                 metric: str = "dte_std", temperature: float = 0.05, penalty: float = 0.0,
                  **settings):
         if metric not in SUMMARY_NAMES:
             raise ValueError(f"EnvelopeObjective: unknown metric {metric!r}; expected one of "

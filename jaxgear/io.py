@@ -1,29 +1,34 @@
 """Results to files: responses and sweeps as labelled xarray Datasets (netCDF), summaries as CSV.
 
-This is an edge module (DESIGN.md): it turns JAX arrays into NumPy, SI values stay SI, and
-every variable carries its `units` attribute. The Dataset layout (MODEL.md §7 quantities):
+This is an edge module: it turns JAX arrays into NumPy, SI values stay SI, and every variable
+carries its `units` and `long_name` attributes. The layout, every variable and the file
+conventions are defined in docs/outputs.md:
 
 - dimensions `overload_g` (cases; present for sweeps, and for single runs given an overload),
   `time` (s), `frequency` (Hz, one-sided amplitude spectra over the whole-period window),
-  `bearing` (1..4, DESIGN.md numbering), `component` (`x`, `y`, `z`, `radial` of a bearing
-  force) and `axis` (`x`, `y`, `z` of a node displacement, rotation or acceleration);
+  `bearing` (labelled with the case's bearing names, `bearing_number` 1..4 beside them),
+  `component` (`x`, `y`, `z`, `radial` of a bearing force) and `axis` (`x`, `y`, `z`);
 - time histories: `input_displacement`, `input_rotation`, `output_displacement`,
   `output_rotation` (power input / output nodes), `casing_acceleration` (measurement node,
-  relative to the body frame), `bearing_load` (force of bearing i), `bearing_load_angle`
-  (atan2(F_y, F_x), deg), `bearing_moment`, and `mesh_<name>` for every mesh output of
-  :class:`jaxgear.Response` (`mesh_stiffness`, `mesh_dte`, `mesh_backlash`, ...);
+  relative to the body frame), `bearing_load`, `bearing_load_angle` (atan2(F_y, F_x), deg),
+  `bearing_moment`, and `mesh_<name>` for every mesh output of :class:`jaxgear.Response`;
 - spectra: `<name>_spectrum` (dimension `frequency` instead of `time`) for every time history
   except the bearing load angle;
-- the summary metrics (`jaxgear.SUMMARY_NAMES`), one value per case, and `solver_result`
-  (0 = success, else the diffrax result code, message in its attributes);
+- the summary metrics (`jaxgear.SUMMARY_NAMES`), one value per case, `solver_result` and
+  `num_steps`;
 - attributes: `jaxgear_version`, `case_name`, `case_toml` (the full case file text, for
-  provenance, when the case is given), `f_mesh`, `f_shaft1`, `f_shaft2` (Hz), `created`.
+  provenance, when the case is given), `bearing_names`, `f_mesh`, `f_shaft1`, `f_shaft2` (Hz),
+  `conventions`, `created`.
+
+`summary.csv` has a header row of names (`overload_g`, then `jaxgear.SUMMARY_NAMES`), a
+second row of units, then one row per case.
 """
 
 from __future__ import annotations
 
 import csv
 import datetime
+import math
 import os
 import pathlib
 import shutil
@@ -38,12 +43,20 @@ from .metrics import amplitude_spectrum, sample_rate_of
 __all__ = [
     "MESH_UNITS",
     "summary_units",
+    "summary_description",
+    "bearing_names",
+    "summary_label",
+    "SUMMARY_QUANTITIES",
     "response_to_xarray",
     "sweep_to_xarray",
     "summary_rows",
     "write_summary_csv",
     "read_summary_csv",
+    "summary_csv_units",
     "write_results",
+    "MANIFEST",
+    "enable_compilation_cache",
+    "default_compilation_cache_dir",
     "SUMMARY_CSV",
     "RESULTS_NC",
 ]
@@ -68,44 +81,142 @@ MESH_UNITS: dict[str, str] = {
 }
 
 _LONG_NAMES = {
-    "input_displacement": "displacement of the power input node (driving shaft)",
-    "input_rotation": "rotation of the power input node (driving shaft)",
-    "output_displacement": "displacement of the power output node (driven shaft)",
-    "output_rotation": "rotation of the power output node (driven shaft)",
+    "input_displacement": "displacement of the power input node (driving shaft), body frame",
+    "input_rotation": "rotation of the power input node (driving shaft), body frame",
+    "output_displacement": "displacement of the power output node (driven shaft), body frame",
+    "output_rotation": "rotation of the power output node (driven shaft), body frame",
     "casing_acceleration": "acceleration of the casing measurement node relative to the body frame",
     "bearing_load": "force transmitted by each bearing (shaft on casing), body frame",
-    "bearing_load_angle": "angle atan2(F_y, F_x) of the bearing radial force",
-    "bearing_moment": "moment transmitted by each bearing, body frame",
-    "mesh_stiffness": "time-varying mesh stiffness k_m",
-    "mesh_dte": "dynamic (loaded) transmission error: relative displacement along the LoA",
-    "mesh_ste": "static (unloaded) transmission error e(t)",
-    "mesh_backlash": "backlash half gap b(t)",
-    "mesh_deflection": "mesh deflection (dead zone of dte - ste)",
-    "mesh_force_normal": "normal mesh force F_n",
-    "mesh_force_tangential": "tangential mesh force F_T",
-    "mesh_force_radial": "radial mesh force F_r",
-    "mesh_force_axial": "axial mesh force F_a",
-    "mesh_center_distance_offset": "operating centre-distance offset Δa(t)",
-    "mesh_contact_stress": "Hertzian contact stress",
+    "bearing_load_angle": "angle atan2(F_y, F_x) of the bearing radial force, body frame",
+    "bearing_moment": "moment transmitted by each bearing (shaft on casing), body frame",
+    "mesh_stiffness": "time-varying mesh stiffness k_m (docs/gear-mesh.md)",
+    "mesh_dte": "dynamic transmission error δ = Vᵀq: relative displacement of the two flanks "
+    "along the flank normal, > 0 closing the drive-flank gap. It includes the static TE and "
+    "the backlash offset: in drive-flank contact δ = e + b + Δ_m (docs/outputs.md)",
+    "mesh_ste": "static (unloaded, geometric) transmission error e(t) on the flank normal",
+    "mesh_backlash": "backlash half gap b(t) on the flank normal: nominal + runout + centre-"
+    "distance change",
+    "mesh_deflection": "mesh deflection Δ_m: the elastic tooth-pair deflection that carries the "
+    "load, the smoothed dead zone of δ − e with half width b (δ − e − b in drive-flank "
+    "contact, 0 inside the gap, δ − e + b in back-flank contact); F_n = k_m Δ_m + c_m dΔ_m/dt",
+    "mesh_force_normal": "normal mesh force F_n on the flank normal (> 0 drive flank)",
+    "mesh_force_tangential": "tangential mesh force F_T = F_n cos α_wn cos β_w",
+    "mesh_force_radial": "radial mesh force F_r = F_n sin α_wn (along the line of centres)",
+    "mesh_force_axial": "axial mesh force F_a = F_n cos α_wn sin β_w",
+    "mesh_center_distance_offset": "operating centre-distance offset Δa(t) = a_w(t) − a_w",
+    "mesh_contact_stress": "Hertzian contact stress σ_H at the pitch point (0 out of contact)",
     "mesh_contact_length": "total length of the contact lines",
 }
 
 
+#: the quantities behind the summary names (base name -> description), docs/outputs.md
+SUMMARY_QUANTITIES: dict[str, str] = {
+    "center_distance_offset": "operating centre-distance offset Δa (a_w(t) − a_w, along the "
+    "line of centres)",
+    "mesh_stiffness": "time-varying mesh stiffness k_m",
+    "dte": "dynamic transmission error δ = Vᵀq, the relative displacement of the flanks along "
+    "the flank normal (in drive-flank contact δ = e + b + Δ_m: it includes the backlash half "
+    "gap b)",
+    "backlash": "backlash half gap b (nominal, runout and centre-distance terms)",
+    "mesh_force_normal": "normal mesh force F_n (on the flank normal, > 0 on the drive flank)",
+    "mesh_force_tangential": "tangential mesh force F_T (transverse, along the pitch tangent)",
+    "mesh_force_radial": "radial mesh force F_r (along the line of centres)",
+    "mesh_force_axial": "axial mesh force F_a (along the shafts, signed with the helix angle)",
+    "contact_stress": "Hertzian contact stress σ_H at the pitch point",
+    "input_disp_x": "x displacement of the power input node (driving shaft)",
+    "output_disp_x": "x displacement of the power output node (driven shaft)",
+    "casing_accel_x": "x acceleration of the casing measurement node relative to the body frame",
+}
+
+_STATS = {
+    "mean": "time mean",
+    "rms": "RMS (plain, sqrt of the mean square)",
+    "std": "standard deviation about the mean",
+    "p2p": "peak-to-peak (max − min)",
+    "fm_amp": "amplitude of the line at f_m",
+    "2fm_amp": "amplitude of the line at 2 f_m",
+    "3fm_amp": "amplitude of the line at 3 f_m",
+}
+
+_BEARING_COMPONENTS = {"x": "x load", "y": "y load", "z": "axial (z) load",
+                       "radial": "radial load (resultant of x and y)"}
+
+
+def _split_summary_name(name: str) -> tuple[str, str]:
+    for stat in sorted(_STATS, key=len, reverse=True):
+        if name.endswith("_" + stat):
+            return name[: -len(stat) - 1], stat
+    if name.endswith("_angle_deg"):
+        return name[: -len("_angle_deg")], "angle_deg"
+    raise ValueError(f"unknown summary metric name {name!r}")
+
+
 def summary_units(name: str) -> str:
     """The SI unit of the summary metric `name` (one of `jaxgear.SUMMARY_NAMES`)."""
-    if name.endswith("_angle_deg"):
+    try:
+        base, stat = _split_summary_name(name)
+    except ValueError:
+        raise ValueError(f"summary_units: unknown summary metric name {name!r}") from None
+    if stat == "angle_deg":
         return "deg"
-    if name.startswith("bearing") or name.startswith("mesh_force"):
+    if base.startswith("bearing") or base.startswith("mesh_force"):
         return "N"
-    if name.startswith("mesh_stiffness"):
+    if base == "mesh_stiffness":
         return "N/m"
-    if name.startswith("contact_stress"):
+    if base == "contact_stress":
         return "Pa"
-    if name.startswith("casing_accel"):
+    if base == "casing_accel_x":
         return "m/s^2"
-    if name.startswith(("center_distance", "dte", "backlash", "input_disp", "output_disp")):
+    if base in ("center_distance_offset", "dte", "backlash", "input_disp_x", "output_disp_x"):
         return "m"
     raise ValueError(f"summary_units: unknown summary metric name {name!r}")
+
+
+def summary_description(name: str, bearing_names: Sequence[str] | None = None) -> str:
+    """A one-line definition of the summary metric `name` (with the case's bearing names).
+
+    **Arguments:**
+
+    - `name`: one of `jaxgear.SUMMARY_NAMES`.
+    - `bearing_names`: the case's bearing names in bearing order (`Case.bearings[i].name`).
+
+    **Returns:** e.g. "time mean of the radial load (resultant of x and y) of bearing 1 (B1)".
+    """
+    base, stat = _split_summary_name(name)
+    if base.startswith("bearing") and base[7:8].isdigit():
+        i = int(base[7])
+        who = f"bearing {i}" + (f" ({bearing_names[i - 1]})" if bearing_names else "")
+        if stat == "angle_deg":
+            return (f"angle of the mean radial load of {who}, atan2(mean F_y, mean F_x), "
+                    "body frame")
+        comp = base.split("_", 1)[1]
+        return f"{_STATS[stat]} of the {_BEARING_COMPONENTS[comp]} of {who} (shaft on casing)"
+    if base not in SUMMARY_QUANTITIES:
+        raise ValueError(f"unknown summary metric name {name!r}")
+    return f"{_STATS[stat]} of the {SUMMARY_QUANTITIES[base]}"
+
+
+def summary_label(name: str) -> str:
+    """A short axis label for the summary metric `name`, e.g. "DTE, std about the mean"."""
+    base, stat = _split_summary_name(name)
+    short = {"center_distance_offset": "centre-distance offset Δa",
+             "mesh_stiffness": "mesh stiffness k_m", "dte": "DTE δ", "backlash": "backlash b",
+             "mesh_force_normal": "normal mesh force F_n",
+             "mesh_force_tangential": "tangential mesh force F_T",
+             "mesh_force_radial": "radial mesh force F_r",
+             "mesh_force_axial": "axial mesh force F_a", "contact_stress": "contact stress σ_H",
+             "input_disp_x": "input node x displacement",
+             "output_disp_x": "output node x displacement",
+             "casing_accel_x": "casing x acceleration"}
+    st = {"mean": "mean", "rms": "RMS", "std": "std about the mean", "p2p": "peak-to-peak",
+          "fm_amp": "at f_m", "2fm_amp": "at 2 f_m", "3fm_amp": "at 3 f_m",
+          "angle_deg": "angle"}[stat]
+    if base.startswith("bearing") and base[7:8].isdigit():
+        if stat == "angle_deg":
+            return f"bearing {base[7]} mean radial load angle"
+        comp = base.split("_", 1)[1]
+        return f"bearing {base[7]} {comp} load, {st}"
+    return f"{short[base]}, {st}"
 
 
 def _np(x) -> np.ndarray:
@@ -168,8 +279,14 @@ def _base_attrs(res, case, title: str) -> dict[str, Any]:
         "title": title,
         "jaxgear_version": __version__,
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "conventions": "SI units; body frame x flight direction, y up, z along the shafts "
-        "(MODEL.md §1); bearings 1..4 as in DESIGN.md",
+        "conventions": "SI units (angles in deg where the name or units say so); body frame "
+        "x flight direction, y up, z along the shafts; overload_g is the level-flight overload "
+        "along body x on top of gravity (0 g = 1 g level flight) (docs/conventions.md); "
+        "bearing numbers 1, 2 driving shaft input / non-input end, 3, 4 driven shaft "
+        "non-output / output end; summary conventions *_mean, *_rms (plain), *_std (about "
+        "the mean) (docs/outputs.md)",
+        "bearing_names": "; ".join(f"bearing{i} = {n}" for i, n in
+                                   enumerate(bearing_names(case), 1)),
     }
     if res is not None:
         attrs.update(f_mesh=float(res.f_mesh), f_shaft1=float(res.f_shaft1),
@@ -178,6 +295,13 @@ def _base_attrs(res, case, title: str) -> dict[str, Any]:
     if "case_name" not in attrs:
         attrs["case_name"] = ""
     return attrs
+
+
+def bearing_names(case=None) -> list[str]:
+    """The bearing names in bearing order: the case's `Bearing.name`s, else bearing1..bearing4."""
+    if case is None:
+        return [f"bearing{i}" for i in range(1, 5)]
+    return [b.name for b in case.bearings]
 
 
 def _dataset(res, summary: Mapping | None, overload_g, batched: bool, case, title: str):
@@ -203,9 +327,12 @@ def _dataset(res, summary: Mapping | None, overload_g, batched: bool, case, titl
                 "long_name": f"one-sided amplitude spectrum of {name} (whole-period window)"})
         coords["time"] = ("time", ts1, {"units": "s", "long_name": "time"})
         coords["frequency"] = ("frequency", freq, {"units": "Hz", "long_name": "frequency"})
-        coords["bearing"] = ("bearing", np.arange(1, 5), {
-            "units": "1", "long_name": "bearing number (1, 2: driving shaft input / non-input "
-            "end; 3, 4: driven shaft non-output / output end)"})
+        coords["bearing"] = ("bearing", np.array(bearing_names(case)), {
+            "long_name": "bearing name (from the case)"})
+        coords["bearing_number"] = ("bearing", np.arange(1, 5), {
+            "units": "1", "long_name": "bearing number i of the summary names bearing{i}_* "
+            "(1, 2: driving shaft input / non-input end; 3, 4: driven shaft non-output / "
+            "output end)"})
         coords["component"] = ("component", np.array(["x", "y", "z", "radial"]),
                                {"long_name": "bearing force component"})
         coords["axis"] = ("axis", np.array(["x", "y", "z"]), {"long_name": "body-frame axis"})
@@ -221,7 +348,8 @@ def _dataset(res, summary: Mapping | None, overload_g, batched: bool, case, titl
         for name, v in summary.items():
             v = _np(v)
             data_vars[name] = (("overload_g",) if batched else (), v, {
-                "units": summary_units(name), "long_name": f"summary metric {name} (DESIGN.md)"})
+                "units": summary_units(name),
+                "long_name": summary_description(name, bearing_names(case))})
     if batched:
         coords["overload_g"] = ("overload_g", _np(overload_g), {
             "units": "g", "long_name": "level-flight overload along body x, in g (G0 = 9.80665 m/s^2)"})
@@ -291,10 +419,15 @@ def summary_rows(summary: Mapping, overload_g) -> list[dict[str, float]]:
 
 
 def write_summary_csv(path: str | os.PathLike, rows: Iterable[Mapping[str, float]]) -> None:
-    """Write `summary.csv`: an `overload_g` column, then exactly `jaxgear.SUMMARY_NAMES`.
+    """Write `summary.csv`: a header row, a units row, then one row per case.
 
-    Values are SI (overload in g), written with full (round-trip) precision; one row per case.
-    A row with a missing or an unknown column raises `ValueError`.
+    The header is `overload_g` then exactly `jaxgear.SUMMARY_NAMES`; the second row holds the
+    unit of each column (`g`, then SI units from :func:`summary_units`). Values are written
+    with full (round-trip) precision. Read it back with :func:`read_summary_csv`, or with
+    pandas as `pd.read_csv(path, skiprows=[1])`.
+
+    A row with a missing or an unknown column, or a non-finite value, raises `ValueError`
+    (nothing is written): a summary never holds NaN.
     """
     from .metrics import SUMMARY_NAMES
 
@@ -306,17 +439,40 @@ def write_summary_csv(path: str | os.PathLike, rows: Iterable[Mapping[str, float
             raise ValueError(f"write_summary_csv: row {i} has missing columns "
                              f"{sorted(set(header) - keys)} and unknown columns "
                              f"{sorted(keys - set(header))}")
+        bad = [h for h in header if not math.isfinite(float(r[h]))]
+        if bad:
+            raise ValueError(f"write_summary_csv: row {i} (overload {float(r['overload_g']):g} "
+                             f"g) has non-finite values in {bad[:5]}"
+                             f"{' ...' if len(bad) > 5 else ''}")
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(header)
+        w.writerow(["g", *(summary_units(n) for n in SUMMARY_NAMES)])
         for r in rows:
             w.writerow([repr(float(r[h])) for h in header])
 
 
 def read_summary_csv(path: str | os.PathLike) -> list[dict[str, float]]:
-    """Read a `summary.csv` back as rows of floats."""
+    """Read a `summary.csv` back as rows of floats (the units row is checked and skipped)."""
     with open(path, newline="", encoding="utf-8") as fh:
-        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+        reader = csv.reader(fh)
+        header = next(reader)
+        units = next(reader, None)
+        if units is None or units[:1] != ["g"]:
+            raise ValueError(f"read_summary_csv: {path}: the second row must be the units row "
+                             "(starting with 'g')")
+        return [{k: float(v) for k, v in zip(header, r)} for r in reader]
+
+
+def summary_csv_units(path: str | os.PathLike) -> dict[str, str]:
+    """The units row of a `summary.csv`: column name -> unit."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.reader(fh)
+        return dict(zip(next(reader), next(reader)))
+
+
+#: the hidden file in an output folder that lists what jaxgear wrote there
+MANIFEST = ".jaxgear-outputs"
 
 
 def write_results(
@@ -330,8 +486,9 @@ def write_results(
 
     Everything is first written into a temporary folder beside `directory` and moved into
     place only when all files are written; on any error the temporary folder is removed and
-    `directory` is left as it was. Files of the same names already in `directory` are replaced,
-    other files there are kept.
+    `directory` is left as it was. What an earlier call wrote into `directory` (listed in its
+    hidden `.jaxgear-outputs` file, and the files of the same names) is removed, so no stale
+    figure sits next to new results; files jaxgear did not write are kept.
 
     **Arguments:**
 
@@ -358,13 +515,57 @@ def write_results(
         for name, fig in (figures or {}).items():
             fig.savefig(tmp / f"{name}.png", dpi=110)
         names = sorted(p.name for p in tmp.iterdir())
+        (tmp / MANIFEST).write_text("".join(n + "\n" for n in names), encoding="utf-8")
         if not out.exists():
             os.replace(tmp, out)
         else:
-            for n in names:
+            for n in _owned(out):
+                if n not in names and (out / n).is_file():
+                    (out / n).unlink()
+            for n in (*names, MANIFEST):
                 os.replace(tmp / n, out / n)
             tmp.rmdir()
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return [out / n for n in names]
+
+
+def _owned(out: pathlib.Path) -> list[str]:
+    """The files an earlier `write_results` put into `out` (plain names only)."""
+    m = out / MANIFEST
+    if not m.is_file():
+        return []
+    names = [ln.strip() for ln in m.read_text(encoding="utf-8").splitlines()]
+    return [n for n in names if n and "/" not in n and "\\" not in n and not n.startswith(".")]
+
+
+def default_compilation_cache_dir() -> pathlib.Path:
+    """`$JAXGEAR_CACHE/jax-compilation` if `JAXGEAR_CACHE` is set, else
+    `~/.cache/jaxgear/jax-compilation`."""
+    env = os.environ.get("JAXGEAR_CACHE")
+    base = pathlib.Path(env) if env else pathlib.Path.home() / ".cache" / "jaxgear"
+    return base / "jax-compilation"
+
+
+def enable_compilation_cache(path: str | os.PathLike | None = None) -> pathlib.Path:
+    """Switch on JAX's persistent compilation cache, so that a second run does not recompile.
+
+    Changes JAX's global configuration, so the library never calls it by itself: the `jaxgear`
+    command calls it at its entry point; scripts and experiments may call it at their start.
+
+    **Arguments:**
+
+    - `path`: the cache folder (default :func:`default_compilation_cache_dir`).
+
+    **Returns:** the cache folder.
+    """
+    import jax
+
+    d = pathlib.Path(path) if path is not None else default_compilation_cache_dir()
+    d.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(d))
+    # cache every compiled program: the many small build-time ones add up too
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return d

@@ -26,8 +26,10 @@ from .bearing import bearing_load_components
 __all__ = [
     "SUMMARY_NAMES",
     "summarize",
+    "RENAMED",
     "mean",
     "rms",
+    "std",
     "peak_to_peak",
     "amplitude_at",
     "amplitude_spectrum",
@@ -56,6 +58,11 @@ def rms(x: Float[Array, " T"], *, about_mean: bool = False) -> Float[Array, ""]:
     if about_mean:
         x = x - jnp.mean(x)
     return jnp.sqrt(jnp.mean(x**2) + 1e-300)
+
+
+def std(x: Float[Array, " T"]) -> Float[Array, ""]:
+    r"""Standard deviation about the mean, $\sqrt{\overline{(x - \bar x)^2}}$ (population form)."""
+    return rms(x, about_mean=True)
 
 
 def peak_to_peak(x: Float[Array, " T"]) -> Float[Array, ""]:
@@ -257,9 +264,11 @@ def spectral_peaks(
     df = float(f[1] - f[0])
     nyq = 0.5 * sample_rate
     top = nyq if f_max is None else min(f_max, nyq)
-    # pad with zeros so that lines in the first and last bins count as maxima too
-    idx, _ = find_peaks(np.concatenate([[0.0], amp[1:], [0.0]]))
-    idx = idx[(idx >= 1) & (f[np.minimum(idx, len(f) - 1)] <= top + 1e-9) & (idx < len(f))]
+    # the band only, padded with zeros so that lines in its first and last bins count as
+    # maxima too (DC excluded)
+    n_band = int(np.searchsorted(f, top + 1e-9 * max(top, 1.0), side="right"))
+    idx, _ = find_peaks(np.concatenate([[0.0], amp[1:n_band], [0.0]]))
+    idx = idx[(idx >= 1) & (idx < n_band)]
     idx = idx[amp[idx] > 0.0]
     if idx.size == 0:
         return []
@@ -280,51 +289,81 @@ def spectral_peaks(
     return out
 
 
+def _stats(name: str) -> list[str]:
+    return [f"{name}_mean", f"{name}_rms", f"{name}_std"]
+
+
+#: The summary metric names, in the column order of summary.csv (definitions and units:
+#: docs/outputs.md). `*_mean`: time mean over the window; `*_rms`: plain root mean square
+#: $\sqrt{\overline{x^2}}$; `*_std`: standard deviation about the mean, so that
+#: $\mathrm{rms}^2 = \mathrm{mean}^2 + \mathrm{std}^2$; `*_p2p`: max − min; `*_fm_amp` etc.:
+#: amplitude of the line at f_m, 2 f_m, 3 f_m.
 SUMMARY_NAMES: tuple[str, ...] = tuple(
     [f"bearing{i}_{c}_mean" for i in range(1, 5) for c in ("x", "y", "z", "radial")]
     + [f"bearing{i}_angle_deg" for i in range(1, 5)]
     + [f"bearing{i}_radial_p2p" for i in range(1, 5)]
+    + _stats("center_distance_offset")
     + [
-        "center_distance_offset_mean",
-        "center_distance_offset_rms",
         "mesh_stiffness_mean",
         "mesh_stiffness_fm_amp",
         "mesh_stiffness_2fm_amp",
         "mesh_stiffness_3fm_amp",
-        "dte_mean",
-        "dte_rms",
-        "dte_fm_amp",
-        "backlash_mean",
-        "mesh_force_radial_rms",
-        "mesh_force_axial_rms",
-        "mesh_force_tangential_rms",
-        "mesh_force_radial_p2p",
-        "mesh_force_axial_p2p",
-        "contact_stress_mean",
-        "contact_stress_rms",
+    ]
+    + _stats("dte")
+    + ["dte_fm_amp", "backlash_mean"]
+    + [n for c in ("normal", "tangential", "radial", "axial") for n in _stats(f"mesh_force_{c}")]
+    + ["mesh_force_radial_p2p", "mesh_force_axial_p2p"]
+    + _stats("contact_stress")
+    + [
         "contact_stress_fm_amp",
         "input_disp_x_mean",
         "input_disp_x_p2p",
         "output_disp_x_mean",
         "output_disp_x_p2p",
-        "casing_accel_x_rms",
     ]
+    + _stats("casing_accel_x")
 )
+
+#: names whose meaning changed or that were renamed when `*_rms` became the plain RMS
+#: everywhere: old name (RMS about the mean) -> new name
+RENAMED: dict[str, str] = {
+    "dte_rms": "dte_std",
+    "mesh_force_radial_rms": "mesh_force_radial_std",
+    "mesh_force_axial_rms": "mesh_force_axial_std",
+    "mesh_force_tangential_rms": "mesh_force_tangential_std",
+    "contact_stress_rms": "contact_stress_std",
+    "casing_accel_x_rms": "casing_accel_x_std",
+}
 
 
 def summarize(res) -> dict[str, Float[Array, ""]]:
-    """The summary metrics of DESIGN.md (SI units) as JAX scalars.
+    r"""The summary metrics (`SUMMARY_NAMES`, SI units) of one response, as JAX scalars.
 
-    Conventions: `*_mean` is the time mean over the window, `*_rms` of mesh forces and of the
-    DTE is the RMS of the *fluctuation about the mean* (the dynamic part; the mean is reported
-    separately), `center_distance_offset_rms` is the plain RMS of Δa(t) (its mean dominates),
-    `*_p2p` is max − min, `bearing{i}_angle_deg` is the angle of the mean radial load vector
-    (atan2 of the mean y and x components, degrees), `casing_accel_x_rms` is the RMS of the
-    x vibration acceleration at the casing measurement node (m/s², about its mean).
+    Conventions, the same for every quantity: `*_mean` is the time mean over the window,
+    `*_rms` the plain RMS $\sqrt{\overline{x^2}}$, `*_std` the standard deviation about the mean
+    ($\mathrm{rms}^2 = \mathrm{mean}^2 + \mathrm{std}^2$), `*_p2p` max − min, `*_fm_amp` the
+    amplitude of the line at f_m (by projection, leakage-free over the whole-period window).
+    `bearing{i}_angle_deg` is the angle of the mean radial load vector (atan2 of the mean y and
+    x components, degrees). `dte` is the relative displacement of the two flanks along the
+    flank normal; in drive-flank contact it is $e + b + \Delta_m$, so its mean includes the
+    backlash half gap $b$ (docs/outputs.md). `casing_accel_x_*` is the x acceleration of the
+    casing measurement node relative to the body frame (m/s²).
+
+    **Arguments:**
+
+    - `res`: a :class:`jaxgear.Response` (not batched; vmap for batches).
+
+    **Returns:** dict name -> scalar, SI units (angles in degrees).
     """
     out: dict[str, Array] = {}
     ts = res.ts
     f_m = res.f_mesh
+
+    def stats(name, x):
+        out[f"{name}_mean"] = mean(x)
+        out[f"{name}_rms"] = rms(x)
+        out[f"{name}_std"] = std(x)
+
     for i in range(1, 5):
         c = bearing_load_components(res.bearing_loads[:, i - 1, :])
         mx, my = jnp.mean(c["x"]), jnp.mean(c["y"])
@@ -335,30 +374,25 @@ def summarize(res) -> dict[str, Float[Array, ""]]:
         out[f"bearing{i}_angle_deg"] = jnp.rad2deg(jnp.arctan2(my, mx))
         out[f"bearing{i}_radial_p2p"] = peak_to_peak(c["radial"])
     m = res.mesh
-    da = m["center_distance_offset"]
-    out["center_distance_offset_mean"] = mean(da)
-    out["center_distance_offset_rms"] = rms(da)
+    stats("center_distance_offset", m["center_distance_offset"])
     k = m["stiffness"]
     out["mesh_stiffness_mean"] = mean(k)
     for h, name in ((1, "fm"), (2, "2fm"), (3, "3fm")):
         out[f"mesh_stiffness_{name}_amp"] = amplitude_at(k, ts, h * f_m)
     dte = m["dte"]
-    out["dte_mean"] = mean(dte)
-    out["dte_rms"] = rms(dte, about_mean=True)
+    stats("dte", dte)
     out["dte_fm_amp"] = amplitude_at(dte, ts, f_m)
     out["backlash_mean"] = mean(m["backlash"])
-    for comp in ("radial", "axial", "tangential"):
-        out[f"mesh_force_{comp}_rms"] = rms(m[f"force_{comp}"], about_mean=True)
+    for comp in ("normal", "tangential", "radial", "axial"):
+        stats(f"mesh_force_{comp}", m[f"force_{comp}"])
     out["mesh_force_radial_p2p"] = peak_to_peak(m["force_radial"])
     out["mesh_force_axial_p2p"] = peak_to_peak(m["force_axial"])
     sh = m["contact_stress"]
-    out["contact_stress_mean"] = mean(sh)
-    out["contact_stress_rms"] = rms(sh, about_mean=True)
+    stats("contact_stress", sh)
     out["contact_stress_fm_amp"] = amplitude_at(sh, ts, f_m)
     out["input_disp_x_mean"] = mean(res.input_disp[:, 0])
     out["input_disp_x_p2p"] = peak_to_peak(res.input_disp[:, 0])
     out["output_disp_x_mean"] = mean(res.output_disp[:, 0])
     out["output_disp_x_p2p"] = peak_to_peak(res.output_disp[:, 0])
-    out["casing_accel_x_rms"] = rms(res.accel_measurement[:, 0], about_mean=True)
-    return out
-
+    stats("casing_accel_x", res.accel_measurement[:, 0])
+    return {n: out[n] for n in SUMMARY_NAMES}

@@ -1,4 +1,4 @@
-"""Matplotlib figures of the MODEL.md §7 outputs (an edge module: SI in, display units out).
+"""Matplotlib figures of the outputs of docs/outputs.md (an edge module: SI in, display units out).
 
 Every function takes `ax=None` (a new figure is made when None) and returns the axes, in the
 manner of ROSS's `plot_*` (STYLE.md 15). Units are chosen here, at plot time: displacements,
@@ -36,6 +36,9 @@ __all__ = [
     "plot_sweep",
     "run_figures",
     "sweep_figures",
+    "RUN_FIGURES",
+    "SWEEP_FIGURES",
+    "ZOOM_PERIODS",
 ]
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -191,30 +194,54 @@ def plot_spectrum(res, quantity: str, ax=None, *, n_peaks: int = 4, case_index: 
     return ax
 
 
-def plot_bearing_loads(obj, ax=None, *, case_index: int | None = None):
+def _legend_outside(ax) -> None:
+    """A legend to the right of the axes, so that it never hides a curve."""
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+              frameon=False)
+
+
+def _bearing_labels(bearing_names: Sequence[str] | None) -> list[str]:
+    if bearing_names is None:
+        return [f"bearing {i}" for i in range(1, 5)]
+    if len(bearing_names) != 4:
+        raise ValueError(f"bearing_names: expected 4 names, got {len(bearing_names)}")
+    return [f"{n} ({i})" if n != f"bearing{i}" else f"bearing {i}"
+            for i, n in enumerate(bearing_names, 1)]
+
+
+def plot_bearing_loads(obj, ax=None, *, case_index: int | None = None,
+                       bearing_names: Sequence[str] | None = None):
     """Radial loads of bearings 1–4: against overload for a :class:`jaxgear.Sweep`
     (the window means), or against time for a :class:`jaxgear.Response`.
+
+    **Arguments:**
+
+    - `obj`: a :class:`jaxgear.Sweep` or a :class:`jaxgear.Response`.
+    - `ax`: matplotlib axes to draw on (default: a new figure).
+    - `case_index`: the case of a batched Response.
+    - `bearing_names`: the case's bearing names (legend), default "bearing 1".."bearing 4".
 
     **Returns:** the axes.
     """
     ax = _new_ax(ax)
+    labels = _bearing_labels(bearing_names)
     if hasattr(obj, "summary"):
         og = np.asarray(obj.overload_g)
         ys = [np.asarray(obj.summary[f"bearing{i}_radial_mean"]) for i in range(1, 5)]
         unit, fac = _display("force", np.concatenate(ys))
-        for i, y in enumerate(ys, 1):
-            ax.plot(og, y * fac, "o-", label=f"bearing {i}")
-        ax.set_xlabel("overload along x [g]")
+        for lab, y in zip(labels, ys):
+            ax.plot(og, y * fac, "o-", ms=3, label=lab)
+        ax.set_xlabel("overload along body x [g]")
         ax.set_ylabel(f"mean radial bearing load [{unit}]")
     else:
         ts = _pick(np.asarray(obj.ts), case_index, "time axis")
         ys = [_signal(obj, f"bearing{i}_radial", case_index) for i in range(1, 5)]
         unit, fac = _display("force", np.concatenate(ys))
-        for i, y in enumerate(ys, 1):
-            ax.plot(ts * 1e3, y * fac, lw=0.9, label=f"bearing {i}")
+        for lab, y in zip(labels, ys):
+            ax.plot(ts * 1e3, y * fac, lw=0.9, label=lab)
         ax.set_xlabel("time [ms]")
         ax.set_ylabel(f"radial bearing load [{unit}]")
-    ax.legend(fontsize=8)
+    _legend_outside(ax)
     ax.grid(True, alpha=0.3)
     return ax
 
@@ -229,8 +256,13 @@ def _summary_kind(name: str) -> str:
 def plot_sweep(sweep, names: str | Sequence[str], ax=None):
     """Summary metrics `names` (of `jaxgear.SUMMARY_NAMES`, all of one unit) against overload.
 
+    One name: the axis label says what it is ("DTE δ, std about the mean [µm]"). Several
+    names (of one unit): a legend beside the axes.
+
     **Returns:** the axes.
     """
+    from .io import summary_label
+
     names = [names] if isinstance(names, str) else list(names)
     if not names:
         raise ValueError("plot_sweep: names is empty")
@@ -246,69 +278,97 @@ def plot_sweep(sweep, names: str | Sequence[str], ax=None):
     unit, fac = _display(kind, np.concatenate([np.atleast_1d(y) for y in ys]))
     ax = _new_ax(ax)
     for n, y in zip(names, ys):
-        ax.plot(og, y * fac, "o-", label=n)
-    ax.set_xlabel("overload along x [g]")
-    ax.set_ylabel(f"[{unit}]")
-    ax.legend(fontsize=8)
+        ax.plot(og, y * fac, "o-", ms=3, label=summary_label(n))
+    ax.set_xlabel("overload along body x [g]")
+    if len(names) == 1:
+        ax.set_ylabel(f"{summary_label(names[0])} [{unit}]")
+    else:
+        ax.set_ylabel(f"[{unit}]")
+        _legend_outside(ax)
     ax.grid(True, alpha=0.3)
     return ax
 
 
-def _grid(nrows: int, ncols: int, title: str):
+def _grid(nrows: int, ncols: int, title: str, width: float = 5.0, height: float = 2.8):
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(5.0 * ncols, 2.8 * nrows), layout="constrained")
+    fig = Figure(figsize=(width * ncols, height * nrows), layout="constrained")
     fig.suptitle(title)
-    return fig, np.atleast_1d(fig.subplots(nrows, ncols)).reshape(-1)
+    return fig, np.atleast_2d(fig.subplots(nrows, ncols)).reshape(nrows, ncols)
 
 
 _RUN_HISTORIES = ("dte", "stiffness", "center_distance_offset", "backlash", "force_normal",
                   "contact_stress", "input_disp_x", "output_disp_x")
 _RUN_SPECTRA = ("dte", "casing_accel_x", "input_disp_x", "stiffness")
+#: mesh periods shown in the zoom column of the time histories
+ZOOM_PERIODS = 3
+
+_SWEEP_PANELS = ("center_distance_offset_mean", "backlash_mean", "mesh_stiffness_mean",
+                 "mesh_stiffness_fm_amp", "dte_mean", "dte_std", "mesh_force_tangential_mean",
+                 "mesh_force_radial_mean", "mesh_force_axial_mean", "contact_stress_mean",
+                 "input_disp_x_mean", "output_disp_x_mean")
+
+#: names of the figures `run_figures` and `sweep_figures` return (files NAME.png)
+RUN_FIGURES = ("time_histories", "spectra", "bearing_loads")
+SWEEP_FIGURES = ("sweep_bearing_loads", "sweep_mesh")
 
 
-def run_figures(res, *, title: str = "") -> dict:
-    """The CLI's figures of one simulation: name -> matplotlib Figure.
+def run_figures(res, *, title: str = "", bearing_names: Sequence[str] | None = None) -> dict:
+    """The CLI's figures of one simulation: name -> matplotlib Figure (:data:`RUN_FIGURES`).
 
-    `time_histories` (mesh and node quantities of MODEL.md §7), `spectra` (DTE, casing
-    acceleration, input displacement, mesh stiffness) and `bearing_loads`.
+    `time_histories` (mesh and node quantities over the whole window, and beside each a zoom
+    on the last :data:`ZOOM_PERIODS` mesh periods), `spectra` (DTE, casing acceleration, input
+    displacement, mesh stiffness, up to (3 + 1/2) f_m) and `bearing_loads`. Warns
+    (:class:`jaxgear.metrics.SampleRateWarning`) if the sample rate cannot show 3 f_m.
     """
-    check_sample_rate(sample_rate_of(np.asarray(res.ts)), float(res.f_mesh))
+    ts = np.asarray(res.ts)
+    check_sample_rate(sample_rate_of(ts), float(res.f_mesh))
     figs = {}
-    fig, axes = _grid(4, 2, f"{title} time histories".strip())
-    for q, ax in zip(_RUN_HISTORIES, axes):
+    fig, axes = _grid(len(_RUN_HISTORIES), 2, f"{title} time histories".strip(), width=4.6,
+                      height=2.0)
+    t_zoom = max(ts[0], ts[-1] - ZOOM_PERIODS / float(res.f_mesh))
+    for q, (ax, az) in zip(_RUN_HISTORIES, axes):
         plot_time_history(res, q, ax)
+        plot_time_history(res, q, az)
+        # the quantity as a title over both panels' rows, the unit alone on the axis: long
+        # labels do not fit beside a short panel
+        label, unit = ax.get_ylabel().rsplit(" [", 1)
+        ax.set_title(label, fontsize=9, loc="left")
+        ax.set_ylabel(f"[{unit}")
+        az.set_ylabel("")
+        ax.set_xlim(ts[0] * 1e3, ts[-1] * 1e3)
+        az.set_xlim(t_zoom * 1e3, ts[-1] * 1e3)
+        if t_zoom > ts[0]:
+            ax.axvspan(t_zoom * 1e3, ts[-1] * 1e3, color="C1", alpha=0.12, lw=0)
+    axes[0, 1].set_title(f"zoom: last {ZOOM_PERIODS} mesh periods", fontsize=9, loc="left")
+    for ax in axes[:-1].ravel():
+        ax.set_xlabel("")
     figs["time_histories"] = fig
     fig, axes = _grid(2, 2, f"{title} amplitude spectra".strip())
-    for q, ax in zip(_RUN_SPECTRA, axes):
+    for q, ax in zip(_RUN_SPECTRA, axes.ravel()):
         plot_spectrum(res, q, ax)
     figs["spectra"] = fig
-    fig, axes = _grid(1, 1, f"{title} bearing loads".strip())
-    plot_bearing_loads(res, axes[0])
+    fig, axes = _grid(1, 1, f"{title} bearing loads".strip(), width=6.4, height=3.6)
+    plot_bearing_loads(res, axes[0, 0], bearing_names=bearing_names)
     figs["bearing_loads"] = fig
     return figs
 
 
-def sweep_figures(sweep, *, title: str = "") -> dict:
-    """The CLI's figures of a sweep: name -> matplotlib Figure.
+def sweep_figures(sweep, *, title: str = "", bearing_names: Sequence[str] | None = None) -> dict:
+    """The CLI's figures of a sweep: name -> matplotlib Figure (:data:`SWEEP_FIGURES`).
 
-    `sweep_bearing_loads` (mean radial loads against overload) and `sweep_mesh` (centre-distance
-    offset, mesh stiffness, DTE, backlash, mesh forces, contact stress, node displacements).
+    `sweep_bearing_loads` (mean radial loads against overload) and `sweep_mesh` (one summary
+    metric per axes: centre-distance offset, backlash, mesh stiffness and its f_m amplitude,
+    DTE mean and std, mean mesh-force components, contact stress, node displacements).
     """
     figs = {}
-    fig, axes = _grid(1, 1, f"{title} bearing loads".strip())
-    plot_bearing_loads(sweep, axes[0])
+    fig, axes = _grid(1, 1, f"{title} bearing loads against overload".strip(), width=6.4,
+                      height=3.6)
+    plot_bearing_loads(sweep, axes[0, 0], bearing_names=bearing_names)
     figs["sweep_bearing_loads"] = fig
-    fig, axes = _grid(3, 2, f"{title} mesh and displacements against overload".strip())
-    panels = (
-        ("center_distance_offset_mean", "backlash_mean"),
-        ("mesh_stiffness_mean", "mesh_stiffness_fm_amp"),
-        ("dte_mean", "dte_rms", "dte_fm_amp"),
-        ("mesh_force_radial_rms", "mesh_force_axial_rms", "mesh_force_tangential_rms"),
-        ("contact_stress_mean", "contact_stress_fm_amp"),
-        ("input_disp_x_mean", "output_disp_x_mean"),
-    )
-    for names, ax in zip(panels, axes):
-        plot_sweep(sweep, names, ax)
+    fig, axes = _grid(4, 3, f"{title} mesh and displacements against overload".strip(),
+                      width=4.0, height=2.6)
+    for name, ax in zip(_SWEEP_PANELS, axes.ravel()):
+        plot_sweep(sweep, name, ax)
     figs["sweep_mesh"] = fig
     return figs

@@ -279,7 +279,7 @@ def _check_metrics(metrics) -> tuple[str, ...]:
     for k in metrics:
         if k not in SUMMARY_NAMES:
             raise ValueError(f"sensitivities: unknown metric {k!r}; expected one of "
-                             "jaxgear.SUMMARY_NAMES (e.g. 'bearing1_radial_mean', 'dte_rms')")
+                             "jaxgear.SUMMARY_NAMES (e.g. 'bearing1_radial_mean', 'dte_std')")
     return metrics
 
 
@@ -468,7 +468,7 @@ def sensitivities(
 
     - `model`: a built :class:`jaxgear.Gearbox`.
     - `maneuver`: a maneuver (`LevelFlight` for the `"overload"` parameter).
-    - `metrics`: summary metric names, e.g. `["bearing1_radial_mean", "dte_rms"]`.
+    - `metrics`: summary metric names, e.g. `["bearing1_radial_mean", "dte_std"]`.
     - `wrt`: parameter names, e.g. `["bearing1.k_radial", "driving.disk_mass", "overload"]`.
     - `mode`: `"reverse"` (`jax.jacrev`), `"forward"` (`jax.jacfwd`, `diffrax.ForwardMode`) or
       `"auto"` (forward when there are fewer parameters than metrics).

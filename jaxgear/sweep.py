@@ -41,11 +41,15 @@ class Sweep(eqx.Module):
     parameter: Float[Array, " n"] | None = None
     parameter_name: str | None = eqx.field(static=True, default=None)
 
-    def to_xarray(self):
-        """The sweep as a labelled `xarray.Dataset` (dimension "overload_g"); see `jaxgear.io`."""
+    def to_xarray(self, case=None):
+        """The sweep as a labelled `xarray.Dataset` (dimension "overload_g"); see `jaxgear.io`.
+
+        Give the :class:`jaxgear.Case` to carry its text (`case_toml`) and bearing names, as
+        the CLI's results.nc does.
+        """
         from .io import sweep_to_xarray
 
-        return sweep_to_xarray(self)
+        return sweep_to_xarray(self, case=case)
 
 
 def sweep(

@@ -18,17 +18,45 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 SHORT = ["--duration", "0.005", "--transient", "0.002", "--mesh-size", "40"]
 
 
-def _run(args, tmp_path, timeout=600):
-    env = dict(os.environ, JAXGEAR_CACHE=os.environ.get("JAXGEAR_CACHE", str(tmp_path / "cache")))
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    """One cache folder for the module: the coarse casing is condensed once."""
+    return tmp_path_factory.mktemp("jaxgear-cache")
+
+
+def _run(args, tmp_path, cache, timeout=600):
+    env = dict(os.environ, JAXGEAR_CACHE=str(cache))
     return subprocess.run([sys.executable, "-m", "jaxgear.cli", *args], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture
+def cli_main(tmp_path, monkeypatch, capsys, cache_dir):
+    """`jaxgear ARGS` in-process (no JAX import per call; compiled programs shared in-process).
+
+    The persistent compilation cache stays off here: it is global JAX state and would outlive
+    the test (the subprocess tests check it).
+    """
+    from jaxgear import cli, io
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("JAXGEAR_CACHE", str(cache_dir))
+    monkeypatch.setattr(io, "enable_compilation_cache", lambda path=None: None)
+
+    def run(*args):
+        code = cli.main(list(args))
+        cap = capsys.readouterr()
+        return code, cap.out, cap.err
+
+    return run
 
 
 def _check_outputs(out: pathlib.Path, n_cases: int, pngs):
     with open(out / "summary.csv", newline="") as fh:
         rows = list(csv.reader(fh))
     assert rows[0] == ["overload_g", *jg.SUMMARY_NAMES]
-    vals = np.array(rows[1:], dtype=float)
+    assert rows[1] == ["g", *(jg.io.summary_units(n) for n in jg.SUMMARY_NAMES)]  # units row
+    vals = np.array(rows[2:], dtype=float)
     assert vals.shape == (n_cases, 1 + len(jg.SUMMARY_NAMES)) and np.all(np.isfinite(vals))
     with xr.open_dataset(out / "results.nc") as ds:
         for d in ("overload_g", "time", "frequency", "bearing", "component", "axis"):
@@ -39,24 +67,53 @@ def _check_outputs(out: pathlib.Path, n_cases: int, pngs):
         np.testing.assert_allclose(ds.overload_g.values, vals[:, 0])
         np.testing.assert_allclose(ds.dte_mean.values, vals[:, 1 + jg.SUMMARY_NAMES.index("dte_mean")], rtol=1e-12)
         assert np.all(np.isfinite(ds.mesh_dte.values))
+        assert list(ds.bearing.values) == [f"bearing{i}" for i in range(1, 5)]  # the case's names
+        # the summary conventions on a real run: rms² = mean² + std²
+        for n in jg.SUMMARY_NAMES:
+            if n.endswith("_std"):
+                b = n[:-4]
+                np.testing.assert_allclose(ds[b + "_rms"].values ** 2,
+                                           ds[b + "_mean"].values ** 2 + ds[n].values ** 2,
+                                           rtol=1e-9, atol=1e-300)
     for name in pngs:
         with Image.open(out / f"{name}.png") as img:
             img.verify()
             assert img.format == "PNG"
     assert not [p for p in out.parent.iterdir() if ".partial-" in p.name]
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [".jaxgear-outputs", "results.nc", "summary.csv", *(f"{n}.png" for n in pngs)])
 
 
-def test_run_builtin_end_to_end(tmp_path):
-    r = _run(["run", "centrifuge_rig", "--overload", "-5", "--out", "res", *SHORT], tmp_path)
+def test_run_builtin_end_to_end_twice_cached_and_no_stale_files(tmp_path, cache_dir):
+    import time
+
+    (tmp_path / "res").mkdir()
+    (tmp_path / "res" / "notes.txt").write_text("mine")  # not jaxgear's: kept
+    (tmp_path / "res" / "sweep_mesh.png").write_text("stale")  # as if from an earlier sweep
+    (tmp_path / "res" / ".jaxgear-outputs").write_text("sweep_mesh.png\n")
+    args = ["run", "centrifuge_rig", "--overload", "-5", "--out", "res", *SHORT]
+    t0 = time.perf_counter()
+    r = _run(args, tmp_path, cache_dir)
+    t1 = time.perf_counter()
     assert r.returncode == 0, r.stderr[-3000:]
+    r = _run(args, tmp_path, cache_dir)  # the same case again: compiled programs from the cache
+    t2 = time.perf_counter()
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (tmp_path / "res" / "notes.txt").read_text() == "mine"
+    (tmp_path / "res" / "notes.txt").unlink()
+    # the earlier sweep's figure is gone: only this run's files are left
     _check_outputs(tmp_path / "res", 1, ("time_histories", "spectra", "bearing_loads"))
-    assert "B1 rad [kN]" in r.stdout and "[1/4] building" in r.stderr
+    assert "bearing1 rad [kN]" in r.stdout and "[1/4] building" in r.stderr
+    assert "\r" not in r.stderr and "%|" not in r.stderr  # no progress bar when not a terminal
+    # the persistent compilation cache was used and filled (times are reported, not asserted)
+    assert any((cache_dir / "jax-compilation").iterdir())
+    print(f"first run {t1 - t0:.1f} s, second run {t2 - t1:.1f} s")
 
 
-def test_sweep_example_case_end_to_end(tmp_path):
+def test_sweep_example_case_end_to_end(tmp_path, cache_dir):
     case = ROOT / "examples" / "helical_reducer.toml"
     r = _run(["sweep", str(case), "--overloads", "-10:10:10", "--out", "sw", "--quiet",
-              "--duration", "0.005", "--transient", "0.002"], tmp_path)
+              "--duration", "0.005", "--transient", "0.002"], tmp_path, cache_dir)
     assert r.returncode == 0, r.stderr[-3000:]
     assert r.stderr == ""  # --quiet: no progress
     _check_outputs(tmp_path / "sw", 3, ("sweep_bearing_loads", "sweep_mesh"))
@@ -104,6 +161,9 @@ MODS = {
         (["run", "agb", "--mesh-size", "0"], r"BoxCasing.mesh_size = 0.0: must be a finite number > 0"),
         (["sweep", "centrifuge_rig", "--overloads", "10:0:5"], r"--overloads '10:0:5': the step 5 g does not lead"),
         (["sweep", "centrifuge_rig", "--overloads", "a:b"], r"--overloads 'a:b': expected start:stop:step"),
+        (["run", "centrifuge_rig", "--load-factor", "0,5"], r"--load-factor '0,5': expected three numbers nx,ny,nz in g"),
+        (["run", "centrifuge_rig", "--load-factor", "0,nan,1"], r"--load-factor '0,nan,1': expected three numbers"),
+        (["run", "centrifuge_rig", "--overload", "inf"], r"--overload inf: expected a finite number of g"),
     ],
 )
 def test_bad_input_one_line_nonzero_no_output(tmp_path, monkeypatch, capsys, args, expected):
@@ -115,6 +175,7 @@ def test_bad_input_one_line_nonzero_no_output(tmp_path, monkeypatch, capsys, arg
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("JAXGEAR_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(jg.io, "enable_compilation_cache", lambda path=None: None)
 
     if args[1] in MODS:
         old, new, mesh = MODS[args[1]]
@@ -130,15 +191,10 @@ def test_bad_input_one_line_nonzero_no_output(tmp_path, monkeypatch, capsys, arg
     assert not [p for p in tmp_path.iterdir() if ".partial-" in p.name]
 
 
-def test_solver_failure(tmp_path, monkeypatch, capsys):
+def test_solver_failure(tmp_path, cli_main):
     # in-process: the compile is the cost either way, the JAX import is saved
-    from jaxgear import cli
-
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("JAXGEAR_CACHE", str(tmp_path / "cache"))
     case = _bad(tmp_path, "max_steps = 200000", "max_steps = 5")
-    code = cli.main(["run", case, "--out", "o", "--quiet", *SHORT])
-    err = capsys.readouterr().err
+    code, _, err = cli_main("run", case, "--out", "o", "--quiet", *SHORT)
     assert code == 3
     lines = err.strip().splitlines()
     assert lines and lines[-1].startswith("jaxgear: error: bad.toml: solver failure at overload 0 g: "
@@ -176,3 +232,82 @@ def test_jaxgear_warnings_printed_once(capsys):
                 assert check_sample_rate(2000.0, 425.0) is False
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("jaxgear: warning: sample rate 2000 Hz"), err
+
+
+@pytest.mark.parametrize(("overload", "label"), [("1e4", "10000"), ("1e6", "1e+06")])
+def test_validity_guards_exit_3_one_line_no_output(tmp_path, cli_main, overload, label):
+    # far outside the model's range: a one-line solver failure naming the overload and the
+    # quantity, exit 3, no output folder, and nothing non-finite ever written
+    code, out, err = cli_main("run", "centrifuge_rig", "--overload", overload, "--out", "o",
+                              *SHORT)
+    lines = err.strip().splitlines()
+    assert code == 3, err
+    assert lines[-1].startswith(f"jaxgear: error: built-in case 'centrifuge_rig': solver failure "
+                                f"at overload {label} g: the "), err
+    assert any(q in lines[-1] for q in ("centre-distance offset", "centre distance",
+                                        "non-finite", "negative")), err
+    assert sum(ln.startswith("jaxgear: error:") for ln in lines) == 1
+    assert "Traceback" not in err and "%|" not in err and out == ""
+    assert not (tmp_path / "o").exists()
+    assert not [p for p in tmp_path.iterdir() if ".partial-" in p.name]
+
+
+def test_check_result_names_each_range(tmp_path):
+    """The adapter on synthetic responses: each validity range gives its own one-line reason."""
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    from jaxgear import cli
+
+    import _synthetic as syn
+
+    case = jg.cases.centrifuge_rig()
+    m_n = case.gear_pair.module_n
+    ok = syn.response()
+    ok = dataclasses.replace(ok, mesh={**ok.mesh, "center_distance_offset": jnp.zeros(syn.T)})
+    cli.check_result(ok, ["overload 0 g"], "rig", case)  # in range: no error
+
+    def failing(**mesh):
+        r = dataclasses.replace(ok, mesh={**ok.mesh, **mesh})
+        with pytest.raises(cli.CLIError) as e:
+            cli.check_result(r, ["overload 7 g"], "rig", case)
+        assert e.value.code == cli.EXIT_SOLVER
+        msg = str(e.value)
+        assert msg.startswith("rig: solver failure at overload 7 g: the ") and "\n" not in msg
+        return msg
+
+    da = jnp.full(syn.T, -0.07 * m_n)
+    assert "centre-distance offset Δa reached" in failing(center_distance_offset=da)
+    assert "mesh stiffness became negative" in failing(stiffness=jnp.full(syn.T, -1.0))
+    assert "contact length became negative" in failing(contact_length=jnp.full(syn.T, -1e-3))
+    assert "backlash half gap became negative" in failing(backlash=jnp.full(syn.T, -1e-6))
+    nan = jnp.full(syn.T, jnp.nan)
+    assert "mesh contact stress became non-finite" in failing(contact_stress=nan)
+
+
+def test_version_and_help_do_not_import_jax(tmp_path):
+    code = (
+        "import sys\n"
+        "from jaxgear import cli\n"
+        "for args in (['--version'], ['--help'], ['run', '--help']):\n"
+        "    try:\n"
+        "        cli.main(args)\n"
+        "    except SystemExit as e:\n"
+        "        assert e.code == 0, e.code\n"
+        "print('JAX_IMPORTED' if 'jax' in sys.modules else 'NO_JAX')\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert r.returncode == 0, r.stderr
+    assert f"jaxgear {jg.__version__}" in r.stdout and "--load-factor" in r.stdout
+    assert r.stdout.strip().endswith("NO_JAX"), r.stdout[-500:]
+
+
+def test_subcommand_registry():
+    from jaxgear import cli
+
+    names = [c.name for c in cli.SUBCOMMANDS]
+    assert names[:3] == ["run", "sweep", "cases"]
+    assert all(isinstance(c, cli.Subcommand) for c in cli.SUBCOMMANDS)
+    assert cli.parse_load_factor("0,0,5") == (0.0, 0.0, 5.0)

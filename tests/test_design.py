@@ -45,7 +45,7 @@ def model():
 @pytest.fixture(scope="module")
 def run(model):
     design = BoundedDesign(NAMES, [1e8] * 4, [5e9] * 4)
-    obj = EnvelopeObjective(model, design, ENVELOPE, metric="dte_rms", temperature=0.02,
+    obj = EnvelopeObjective(model, design, ENVELOPE, metric="dte_std", temperature=0.02,
                             penalty=0.02, **SETTINGS)
     return obj, optimize(obj, steps=4)
 
@@ -93,8 +93,8 @@ def test_resimulated_optimum_matches_reported_gain(run):
     model_opt = jg.build(dataclasses.replace(case, bearings=bearings))
     sw_opt = jg.sweep(model_opt, accel_g=jnp.asarray(ENVELOPE), keep_responses=False, **SETTINGS)
     sw_base = jg.sweep(obj.model, accel_g=jnp.asarray(ENVELOPE), keep_responses=False, **SETTINGS)
-    f_re = np.asarray(sw_opt.summary["dte_rms"])
-    f_re_base = np.asarray(sw_base.summary["dte_rms"])
+    f_re = np.asarray(sw_opt.summary["dte_std"])
+    f_re_base = np.asarray(sw_base.summary["dte_std"])
     np.testing.assert_allclose(f_re_base, f_base, rtol=1e-9)
     gain_re = 1.0 - f_re.max() / f_re_base.max()
     # the optimiser's model keeps the baseline Ritz basis (held fixed, MODEL.md §6); the

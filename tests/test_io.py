@@ -18,17 +18,28 @@ def test_response_dataset_layout_and_values():
     assert dict(ds.sizes) == {"time": syn.T, "frequency": syn.T // 2 + 1, "bearing": 4,
                               "component": 4, "axis": 3}
     for name in list(ds.data_vars) + list(ds.coords):
-        if name not in ("component", "axis"):
+        if name not in ("component", "axis", "bearing"):
             assert "units" in ds[name].attrs, name
+    # bearings labelled with the case's names, numbers of the summary keys beside them
+    assert list(ds.bearing.values) == [b.name for b in case.bearings]
+    assert list(ds.bearing_number.values) == [1, 2, 3, 4]
+    assert ds.attrs["bearing_names"].startswith(f"bearing1 = {case.bearings[0].name}; ")
+    # the definitions are explicit: the backlash offset inside the DTE, what the deflection is
+    assert "δ = e + b + Δ_m" in ds.mesh_dte.attrs["long_name"]
+    assert "elastic tooth-pair deflection" in ds.mesh_deflection.attrs["long_name"]
+    assert "docs/conventions.md" in ds.attrs["conventions"]
+    texts = [str(v) for k, v in ds.attrs.items() if k != "case_toml"] + [
+        str(ds[v].attrs) for v in list(ds.data_vars) + list(ds.coords)]
+    assert not any("MODEL.md" in t or "DESIGN.md" in t for t in texts)
     assert ds.attrs["case_name"] == "centrifuge_rig"
     assert jg.load_case  # provenance: the attribute is the full case file
     assert ds.attrs["case_toml"] == jg.case.case_to_toml(case)
     assert ds.attrs["jaxgear_version"] == jg.__version__
     # bearing 2 components and angle against the closed form
-    b2 = ds.bearing_load.sel(bearing=2).mean("time")
+    b2 = ds.bearing_load.isel(bearing=1).mean("time")
     np.testing.assert_allclose(b2.values, [syn.FX, syn.FY, syn.FZ, math.hypot(syn.FX, syn.FY)], rtol=1e-12)
-    assert float(ds.bearing_load_angle.sel(bearing=2).mean()) == pytest.approx(math.degrees(math.atan2(syn.FY, syn.FX)), rel=1e-12)
-    assert float(ds.bearing_moment.sel(bearing=1, axis="x").mean()) == pytest.approx(7.0)
+    assert float(ds.bearing_load_angle.isel(bearing=1).mean()) == pytest.approx(math.degrees(math.atan2(syn.FY, syn.FX)), rel=1e-12)
+    assert float(ds.bearing_moment.isel(bearing=0).sel(axis="x").mean()) == pytest.approx(7.0)
     # spectra: a sinusoid of amplitude A is a line of height A at its frequency (whole periods)
     s = ds.mesh_dte_spectrum
     assert float(s.sel(frequency=syn.F_MESH)) == pytest.approx(syn.A_DTE, rel=1e-9)
@@ -53,6 +64,10 @@ def test_response_with_overload_has_sweep_layout():
 def test_sweep_dataset_netcdf_round_trip(tmp_path):
     sw = syn.sweep()
     ds = sw.to_xarray()  # Sweep.to_xarray goes through io.sweep_to_xarray
+    assert "case_toml" not in ds.attrs and list(ds.bearing.values)[0] == "bearing1"
+    rig = jg.cases.centrifuge_rig()
+    ds_case = sw.to_xarray(case=rig)  # carries the case text, as results.nc from the CLI
+    assert ds_case.attrs["case_toml"] == jg.case.case_to_toml(rig)
     assert ds.bearing_load.dims == ("overload_g", "time", "bearing", "component")
     np.testing.assert_array_equal(ds.overload_g.values, [-10.0, 0.0, 10.0])
     np.testing.assert_allclose(ds.input_disp_x_mean.values, [0.0, 1e-6, 2e-6], atol=1e-18)
@@ -67,12 +82,18 @@ def test_summary_csv_columns_and_round_trip(tmp_path):
     rows = io.summary_rows(sw.summary, sw.overload_g)
     p = tmp_path / "summary.csv"
     io.write_summary_csv(p, rows)
-    header = p.read_text().splitlines()[0].split(",")
+    header, units = (ln.split(",") for ln in p.read_text().splitlines()[:2])
     assert header == ["overload_g", *jg.SUMMARY_NAMES]
+    assert units == ["g", *(io.summary_units(n) for n in jg.SUMMARY_NAMES)]
+    assert io.summary_csv_units(p)["dte_std"] == "m"
     back = io.read_summary_csv(p)
     assert back == rows  # repr-precision floats come back exactly
     with pytest.raises(ValueError, match=r"row 0 has missing columns \['dte_mean'\]"):
         io.write_summary_csv(p, [{k: v for k, v in rows[0].items() if k != "dte_mean"}])
+    nan = dict(rows[1], dte_mean=float("nan"))
+    with pytest.raises(ValueError, match=r"row 0 \(overload 0 g\) has non-finite values in \['dte_mean'\]"):
+        io.write_summary_csv(tmp_path / "nan.csv", [nan])
+    assert not (tmp_path / "nan.csv").exists()
     with pytest.raises(ValueError, match="summary lacks the metrics"):
         io.summary_rows({"dte_mean": 1.0}, [0.0])
 
@@ -101,3 +122,42 @@ def test_summary_units_unknown_name():
     assert {io.summary_units(n) for n in jg.SUMMARY_NAMES} == {"N", "deg", "m", "N/m", "Pa", "m/s^2"}
     with pytest.raises(ValueError, match="unknown summary metric name 'speed'"):
         io.summary_units("speed")
+
+
+def test_summary_conventions_rms_mean_std():
+    """rms² = mean² + std² for every quantity that has all three; std is about the mean."""
+    res = syn.response()
+    out = {k: float(v) for k, v in jg.summarize(res).items()}
+    assert tuple(out) == jg.SUMMARY_NAMES
+    bases = [n[:-5] for n in jg.SUMMARY_NAMES if n.endswith("_mean") and n[:-5] + "_std" in out]
+    assert set(bases) >= {"center_distance_offset", "dte", "contact_stress", "casing_accel_x",
+                          *(f"mesh_force_{c}" for c in ("normal", "tangential", "radial", "axial"))}
+    for b in bases:
+        assert b + "_rms" in out, b
+        assert out[b + "_rms"] ** 2 == pytest.approx(out[b + "_mean"] ** 2 + out[b + "_std"] ** 2,
+                                                     rel=1e-12, abs=1e-290), b
+    # against closed forms: the DTE is 10 µm + 2.5 µm sin over whole periods
+    assert out["dte_mean"] == pytest.approx(10e-6, rel=1e-12)
+    assert out["dte_std"] == pytest.approx(syn.A_DTE / math.sqrt(2), rel=1e-12)
+    assert out["dte_rms"] == pytest.approx(math.sqrt(10e-6**2 + syn.A_DTE**2 / 2), rel=1e-12)
+    assert out["mesh_force_normal_mean"] == pytest.approx(12e3, rel=1e-12)
+    assert out["casing_accel_x_std"] == pytest.approx(syn.A_ACC / math.sqrt(2), rel=1e-12)
+    # every quantity with a mean, an RMS or a std has all three (one scheme for all)
+    for n in jg.SUMMARY_NAMES:
+        for stat in ("_rms", "_std"):
+            if n.endswith(stat):
+                assert n[: -len(stat)] + "_mean" in out, n
+    # the renamed metrics: the old "RMS about the mean" is now *_std, *_rms is plain
+    assert set(jg.metrics.RENAMED.values()) <= set(jg.SUMMARY_NAMES)
+
+
+def test_summary_descriptions_name_bearings_and_units():
+    names = [b.name for b in jg.cases.agb().bearings]
+    for n in jg.SUMMARY_NAMES:
+        assert io.summary_description(n, names) and io.summary_label(n)
+    assert io.summary_description("bearing3_radial_mean", ["A", "B", "C", "D"]) == (
+        "time mean of the radial load (resultant of x and y) of bearing 3 (C) (shaft on casing)")
+    assert "standard deviation about the mean" in io.summary_description("dte_std")
+    assert "backlash half gap b" in io.summary_description("dte_mean")
+    assert io.summary_units("mesh_force_normal_mean") == "N"
+    assert io.summary_units("casing_accel_x_mean") == "m/s^2"

@@ -51,12 +51,16 @@ def test_batched_needs_case_index_and_sweep_plots():
         plot.plot_time_history(sw.responses, "dte", _ax())
     ax = plot.plot_time_history(sw.responses, "input_disp_x", _ax(), case_index=2)
     np.testing.assert_allclose(ax.lines[0].get_ydata(), 2.0, rtol=1e-12)  # 2 µm in case 3
-    ax = plot.plot_bearing_loads(sw, _ax())
+    ax = plot.plot_bearing_loads(sw, _ax(), bearing_names=["A", "bearing2", "C", "D"])
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["A (1)", "bearing 2", "C (3)",
+                                                                   "D (4)"]
     assert len(ax.lines) == 4
     np.testing.assert_allclose(ax.lines[1].get_ydata(), 5.0, rtol=1e-12)
     np.testing.assert_allclose(ax.lines[1].get_xdata(), [-10, 0, 10])
     ax = plot.plot_sweep(sw, ["input_disp_x_mean", "dte_mean"], _ax())
     np.testing.assert_allclose(ax.lines[0].get_ydata(), [0.0, 1.0, 2.0], atol=1e-12)
+    ax = plot.plot_sweep(sw, "dte_std", _ax())  # one quantity: named on the axis, no legend
+    assert ax.get_ylabel() == "DTE δ, std about the mean [µm]" and ax.get_legend() is None
     with pytest.raises(ValueError, match="different units"):
         plot.plot_sweep(sw, ["dte_mean", "mesh_stiffness_mean"], _ax())
 
@@ -70,3 +74,37 @@ def test_cli_figures_are_valid_pngs():
         img = Image.open(_io.BytesIO(buf.getvalue()))
         img.verify()
         assert img.format == "PNG"
+
+
+def test_spectrum_band_default_and_aliases():
+    res = syn.response()
+    ax = plot.plot_spectrum(res, "casing_accel_x", _ax())
+    assert ax.get_xlim() == pytest.approx((0.0, 3.5 * syn.F_MESH))  # a few f_m by default
+    ax = plot.plot_spectrum(res, "casing_accel_x", _ax(), f_max=1e9)
+    assert ax.get_xlim()[1] == pytest.approx(syn.RATE / 2)  # never beyond Nyquist
+
+
+def test_run_figures_zoom_panels_legends_and_sample_rate_warning():
+    import dataclasses
+    import warnings
+
+    from jaxgear.metrics import SampleRateWarning
+
+    res = syn.response()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        figs = plot.run_figures(res, title="t", bearing_names=["a", "b", "c", "d"])
+    axes = figs["time_histories"].axes
+    assert len(axes) == 2 * 8
+    whole, zoom = axes[0], axes[1]
+    t_end = float(res.ts[-1]) * 1e3
+    assert whole.get_xlim() == pytest.approx((float(res.ts[0]) * 1e3, t_end))
+    assert zoom.get_xlim() == pytest.approx((t_end - 3e3 / syn.F_MESH, t_end))  # 3 mesh periods
+    assert whole.get_title(loc="left") == "dynamic transmission error δ"
+    # legends sit outside the axes: they cannot hide a curve
+    leg = figs["bearing_loads"].axes[0].get_legend()
+    assert leg.get_bbox_to_anchor().x0 > figs["bearing_loads"].axes[0].get_window_extent().x1 - 1
+    # a sample rate too low for 3 f_m warns once per figure set
+    slow = dataclasses.replace(res, f_mesh=1200.0)  # Nyquist 3200 Hz < 3600 Hz
+    with pytest.warns(SampleRateWarning, match="sample rate 6400 Hz"):
+        plot.run_figures(slow)

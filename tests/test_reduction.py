@@ -54,7 +54,7 @@ def test_modal_truncation_converges_with_the_cutoff(model):
     for i in range(1, 5):
         k = f"bearing{i}_radial_mean"
         np.testing.assert_allclose(float(s0[k]), float(s1[k]), rtol=1e-2, err_msg=k)
-    np.testing.assert_allclose(float(s0["dte_rms"]), float(s1["dte_rms"]), rtol=2e-2)
+    np.testing.assert_allclose(float(s0["dte_std"]), float(s1["dte_std"]), rtol=2e-2)
     np.testing.assert_allclose(float(s0["dte_mean"]), float(s1["dte_mean"]), rtol=1e-3)
 
 

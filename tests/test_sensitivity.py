@@ -39,7 +39,7 @@ METRICS = (
     "bearing1_radial_mean",
     "bearing3_z_mean",
     "bearing2_radial_p2p",
-    "dte_rms",
+    "dte_std",
     "center_distance_offset_rms",
     "contact_stress_mean",
 )
@@ -112,7 +112,7 @@ def test_forward_mode_matches_reverse(model, maneuver, reverse):
 def test_adaptive_controller_gradient(model, maneuver):
     """Adaptive PID controller: AD and FD (h = 1e-3 p) agree to 1e-3 at rtol = 1e-8."""
     wrt = ("bearing1.k_radial", "overload")
-    metrics = ("bearing1_radial_mean", "dte_rms")
+    metrics = ("bearing1_radial_mean", "dte_std")
     st = {"duration": 2 / 575.0, "transient": 0.002, "sample_rate": 25600.0,
               "stepsize_controller": dfx.PIDController(rtol=1e-8, atol=1e-10, dtmax=0.25 / 575.0)}
     s = jg.sensitivities(model, maneuver, metrics=metrics, wrt=wrt, mode="forward", **st)
@@ -126,10 +126,10 @@ def test_adaptive_controller_gradient(model, maneuver):
 
 def test_labelled_results(reverse):
     d = reverse.as_dict()
-    assert set(d) == set(METRICS) and set(d["dte_rms"]) == set(WRT)
-    i, j = METRICS.index("dte_rms"), WRT.index("overload")
-    assert float(reverse["dte_rms"]["overload"]) == float(reverse.jacobian[i, j])
-    E = reverse.as_dict(elasticity=True)["dte_rms"]["overload"]
+    assert set(d) == set(METRICS) and set(d["dte_std"]) == set(WRT)
+    i, j = METRICS.index("dte_std"), WRT.index("overload")
+    assert float(reverse["dte_std"]["overload"]) == float(reverse.jacobian[i, j])
+    E = reverse.as_dict(elasticity=True)["dte_std"]["overload"]
     p, f = float(reverse.parameter_values[j]), float(reverse.values[i])
     np.testing.assert_allclose(float(E), p / f * float(reverse.jacobian[i, j]), rtol=1e-14)
     table = reverse.table()
@@ -184,9 +184,9 @@ def test_bad_arguments(model, maneuver):
     with pytest.raises(ValueError, match="unknown metric 'dte_max'"):
         jg.sensitivities(model, maneuver, metrics=["dte_max"], wrt=["overload"])
     with pytest.raises(ValueError, match="names a parameter twice"):
-        jg.sensitivities(model, maneuver, metrics=["dte_rms"], wrt=["overload", "overload"])
+        jg.sensitivities(model, maneuver, metrics=["dte_std"], wrt=["overload", "overload"])
     with pytest.raises(ValueError, match="mode='sideways'"):
-        jg.sensitivities(model, maneuver, metrics=["dte_rms"], wrt=["overload"], mode="sideways")
+        jg.sensitivities(model, maneuver, metrics=["dte_std"], wrt=["overload"], mode="sideways")
 
 
 @pytest.fixture(scope="module")
@@ -202,8 +202,8 @@ def test_gradient_smooth_across_contact_loss(rig):
     Runout off, TE A1 = 8 µm: the TE drives a large mesh-force fluctuation. As the input
     torque falls from 0.17 to 0.11 N·m the minimum mesh force drops from 10 % of the static
     force to zero: the teeth start to separate once per mesh cycle (measured onset near
-    0.12 N·m). Far below the onset the teeth rattle and dte_rms over a one-period window
-    varies on a finer scale in T than any practical sweep, so the sweep spans the onset. The gradient d(dte_rms)/dT
+    0.12 N·m). Far below the onset the teeth rattle and dte_std over a one-period window
+    varies on a finer scale in T than any practical sweep, so the sweep spans the onset. The gradient d(dte_std)/dT
     (forward mode) must be a smooth curve: no spikes (second differences small against first
     differences, which a one-sample spike would make ≈ 2× larger) and consistent with the
     finite differences of the values.
@@ -228,7 +228,7 @@ def test_gradient_smooth_across_contact_loss(rig):
         def g(T):
             m, _ = sens.set_parameters(rig, man, {"input_torque": T})
             res = jg.simulate(m, man, **st)
-            return jg.summarize(res)["dte_rms"], jnp.min(res.mesh["force_normal"])
+            return jg.summarize(res)["dte_std"], jnp.min(res.mesh["force_normal"])
 
         (f, fmin), (df, _) = jax.jvp(g, (T,), (jnp.ones_like(T),))
         return f, fmin, df

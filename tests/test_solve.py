@@ -164,7 +164,7 @@ def test_unstable_setting_raises_instead_of_nan(agb):
     # says that the state diverged)
     with pytest.raises(RuntimeError, match="time integration failed|the state diverged"):
         res = jg.simulate(bad, _flight(0.0), **SIM)
-        jg.summarize(res)["dte_rms"].block_until_ready()
+        jg.summarize(res)["dte_std"].block_until_ready()
 
 
 # ----------------------------------------------------------------------------- the test rig
