@@ -14,6 +14,8 @@ name by adding one line to `_EXPORTS` (and to the `TYPE_CHECKING` block for type
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
@@ -68,7 +70,52 @@ _EXPORTS: dict[str, str] = {
 _SUBMODULES = ("cases", "case", "metrics", "io", "plot", "units", "solve", "sweep", "gearbox",
                "maneuver", "bearing", "sensitivity", "design", "substructure", "fe", "gear")
 
-__all__ = sorted([*_EXPORTS, "cases", "__version__"])
+__all__ = [
+    "G0",
+    "SUMMARY_NAMES",
+    "AbstractManeuver",
+    "Bearing",
+    "BoundedDesign",
+    "BoxCasing",
+    "Case",
+    "CaseError",
+    "Disk",
+    "EnvelopeObjective",
+    "GearPair",
+    "Gearbox",
+    "GeneralManeuver",
+    "JaxgearWarning",
+    "LevelFlight",
+    "LinearBearing",
+    "Material",
+    "MatrixCasing",
+    "MeshCasing",
+    "Node",
+    "Operating",
+    "ReducedSubstructure",
+    "Response",
+    "RotatingBase",
+    "SampleRateWarning",
+    "Sensitivities",
+    "Settings",
+    "Shaft",
+    "ShaftSegment",
+    "Sweep",
+    "__version__",
+    "build",
+    "cases",
+    "enable_compilation_cache",
+    "envelope_sensitivities",
+    "load_case",
+    "optimize",
+    "save_case",
+    "sensitivities",
+    "simulate",
+    "static_equilibrium",
+    "summarize",
+    "sweep",
+    "sweep_parameter",
+]
 
 
 def __getattr__(name: str) -> Any:
@@ -86,56 +133,60 @@ def __dir__() -> list[str]:
     return sorted({*globals(), *_EXPORTS, *_SUBMODULES})
 
 
+class _Package(types.ModuleType):
+    """The package module: a submodule named like a public function (`jaxgear.sweep`, the
+    module of `jg.sweep`) does not replace the function when it is imported."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if isinstance(value, types.ModuleType) and name in _EXPORTS and hasattr(value, name):
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
+
+
 if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from . import cases as cases
     from .bearing import LinearBearing as LinearBearing
-    from .case import (
-        Bearing as Bearing,
-        BoxCasing as BoxCasing,
-        Case as Case,
-        CaseError as CaseError,
-        Disk as Disk,
-        GearPair as GearPair,
-        Material as Material,
-        MatrixCasing as MatrixCasing,
-        MeshCasing as MeshCasing,
-        Node as Node,
-        Operating as Operating,
-        Settings as Settings,
-        Shaft as Shaft,
-        ShaftSegment as ShaftSegment,
-        load_case as load_case,
-        save_case as save_case,
-    )
-    from .design import (
-        BoundedDesign as BoundedDesign,
-        EnvelopeObjective as EnvelopeObjective,
-        optimize as optimize,
-    )
-    from .gearbox import Gearbox as Gearbox, build as build
+    from .case import Bearing as Bearing
+    from .case import BoxCasing as BoxCasing
+    from .case import Case as Case
+    from .case import CaseError as CaseError
+    from .case import Disk as Disk
+    from .case import GearPair as GearPair
+    from .case import Material as Material
+    from .case import MatrixCasing as MatrixCasing
+    from .case import MeshCasing as MeshCasing
+    from .case import Node as Node
+    from .case import Operating as Operating
+    from .case import Settings as Settings
+    from .case import Shaft as Shaft
+    from .case import ShaftSegment as ShaftSegment
+    from .case import load_case as load_case
+    from .case import save_case as save_case
+    from .design import BoundedDesign as BoundedDesign
+    from .design import EnvelopeObjective as EnvelopeObjective
+    from .design import optimize as optimize
+    from .gearbox import Gearbox as Gearbox
+    from .gearbox import build as build
     from .io import enable_compilation_cache as enable_compilation_cache
-    from .maneuver import (
-        AbstractManeuver as AbstractManeuver,
-        GeneralManeuver as GeneralManeuver,
-        LevelFlight as LevelFlight,
-        RotatingBase as RotatingBase,
-    )
-    from .metrics import (
-        SUMMARY_NAMES as SUMMARY_NAMES,
-        JaxgearWarning as JaxgearWarning,
-        SampleRateWarning as SampleRateWarning,
-        summarize as summarize,
-    )
-    from .sensitivity import (
-        Sensitivities as Sensitivities,
-        envelope_sensitivities as envelope_sensitivities,
-        sensitivities as sensitivities,
-    )
-    from .solve import (
-        Response as Response,
-        simulate as simulate,
-        static_equilibrium as static_equilibrium,
-    )
+    from .maneuver import AbstractManeuver as AbstractManeuver
+    from .maneuver import GeneralManeuver as GeneralManeuver
+    from .maneuver import LevelFlight as LevelFlight
+    from .maneuver import RotatingBase as RotatingBase
+    from .metrics import SUMMARY_NAMES as SUMMARY_NAMES
+    from .metrics import JaxgearWarning as JaxgearWarning
+    from .metrics import SampleRateWarning as SampleRateWarning
+    from .metrics import summarize as summarize
+    from .sensitivity import Sensitivities as Sensitivities
+    from .sensitivity import envelope_sensitivities as envelope_sensitivities
+    from .sensitivity import sensitivities as sensitivities
+    from .solve import Response as Response
+    from .solve import simulate as simulate
+    from .solve import static_equilibrium as static_equilibrium
     from .substructure import ReducedSubstructure as ReducedSubstructure
-    from .sweep import Sweep as Sweep, sweep as sweep, sweep_parameter as sweep_parameter
+    from .sweep import Sweep as Sweep
+    from .sweep import sweep as sweep
+    from .sweep import sweep_parameter as sweep_parameter
     from .units import G0 as G0

@@ -272,7 +272,7 @@ def _override(case, args, source: str):
     return case
 
 
-def _one_line(e: BaseException) -> str:
+def _one_line(e: BaseException | str) -> str:
     return " ".join(str(e).split()) or type(e).__name__
 
 
@@ -411,7 +411,7 @@ def _runtime_message(e: BaseException) -> str:
     import re
 
     text = str(e)
-    m = re.search(r"EquinoxRuntimeError: (.*?)(?:\n\s*-{5,}|$)", text, re.S)
+    m = re.search(r"EquinoxRuntimeError: (.*?)(?:\n\s*-{5,}|$)", text, re.DOTALL)
     if m:
         return _one_line(m.group(1))
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
@@ -558,13 +558,32 @@ def _cmd_sweep(args) -> int:
     return _write_and_report(out, rows, ds, figs, stages, args, case)
 
 
+#: the project's documentation page for each section of the model description
+_DOC_PAGES = {"1": "conventions.md", "2": "casing.md", "2.1": "shafts.md", "3": "gear-mesh.md",
+              "4": "bearings.md", "5": "maneuvers.md", "6": "equations.md", "7": "outputs.md",
+              "8": "index.md"}
+
+
+def docs_references(text: str) -> str:
+    """Point references to the specification's sections ("MODEL.md §8A") at docs/<page>.md."""
+    import re
+
+    def page(m: re.Match) -> str:
+        sec = m.group(1)
+        key = sec if sec in _DOC_PAGES else sec.split(".")[0].rstrip("ABCDEFGH")
+        return f"docs/{_DOC_PAGES.get(key, 'index.md')}"
+
+    text = re.sub(r"MODEL\.md\s*§\s*([0-9][0-9.]*[A-Z]?)", page, text)
+    return re.sub(r"(MODEL|DESIGN)\.md", "docs/index.md", text)
+
+
 def _cmd_cases(args) -> int:
     from . import cases
     from .case import save_case
 
     for name in sorted(cases.BUILTIN):
         c = cases.get(name)
-        print(f"{name:16s} {c.description}")
+        print(f"{name:16s} {docs_references(c.description)}")
     if args.save:
         d = pathlib.Path(args.save)
         d.mkdir(parents=True, exist_ok=True)

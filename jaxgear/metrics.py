@@ -176,7 +176,7 @@ def label_frequency(f: float, f_mesh: float, f_shaft1: float, f_shaft2: float, t
     """
     usable = [fs if fs >= resolution else 0.0 for fs in (f_shaft1, f_shaft2)]
     best, best_err = "", max(tol * min(f_shaft1, f_shaft2), 0.5 * resolution)
-    for k in range(0, max_harmonic + 1):
+    for k in range(max_harmonic + 1):
         for j in range(-3, 4):
             for lsb in range(-3, 4):
                 if k == 0 and (j < 0 or lsb < 0 or (j == 0 and lsb == 0)):

@@ -297,6 +297,14 @@ def _grid(nrows: int, ncols: int, title: str, width: float = 5.0, height: float 
     return fig, np.atleast_2d(fig.subplots(nrows, ncols)).reshape(nrows, ncols)
 
 
+def _label_as_title(ax) -> None:
+    """Move "quantity [unit]" from the y label to a small title: long labels do not fit beside
+    a short panel of a grid; the unit stays on the axis."""
+    label, unit = ax.get_ylabel().rsplit(" [", 1)
+    ax.set_title(label, fontsize=9, loc="left")
+    ax.set_ylabel(f"[{unit}")
+
+
 _RUN_HISTORIES = ("dte", "stiffness", "center_distance_offset", "backlash", "force_normal",
                   "contact_stress", "input_disp_x", "output_disp_x")
 _RUN_SPECTRA = ("dte", "casing_accel_x", "input_disp_x", "stiffness")
@@ -332,9 +340,7 @@ def run_figures(res, *, title: str = "", bearing_names: Sequence[str] | None = N
         plot_time_history(res, q, az)
         # the quantity as a title over both panels' rows, the unit alone on the axis: long
         # labels do not fit beside a short panel
-        label, unit = ax.get_ylabel().rsplit(" [", 1)
-        ax.set_title(label, fontsize=9, loc="left")
-        ax.set_ylabel(f"[{unit}")
+        _label_as_title(ax)
         az.set_ylabel("")
         ax.set_xlim(ts[0] * 1e3, ts[-1] * 1e3)
         az.set_xlim(t_zoom * 1e3, ts[-1] * 1e3)
@@ -370,5 +376,8 @@ def sweep_figures(sweep, *, title: str = "", bearing_names: Sequence[str] | None
                       width=4.0, height=2.6)
     for name, ax in zip(_SWEEP_PANELS, axes.ravel()):
         plot_sweep(sweep, name, ax)
+        _label_as_title(ax)
+    for ax in axes[:-1].ravel():
+        ax.set_xlabel("")
     figs["sweep_mesh"] = fig
     return figs

@@ -213,6 +213,7 @@ def test_help_and_cases(tmp_path, monkeypatch, capsys):
     assert cli.main(["cases", "--save", "builtin"]) == 0
     out = capsys.readouterr().out
     assert "agb" in out and "centrifuge_rig" in out
+    assert "MODEL.md" not in out and "DESIGN.md" not in out  # references point at docs/
     assert jg.load_case(tmp_path / "builtin" / "agb.toml") == jg.cases.agb()
     assert cli.parse_overloads("-50:50:10") == [-50.0 + 10 * i for i in range(11)]
     assert cli.parse_overloads("-5,0,2.5") == [-5.0, 0.0, 2.5]
@@ -311,3 +312,43 @@ def test_subcommand_registry():
     assert names[:3] == ["run", "sweep", "cases"]
     assert all(isinstance(c, cli.Subcommand) for c in cli.SUBCOMMANDS)
     assert cli.parse_load_factor("0,0,5") == (0.0, 0.0, 5.0)
+
+
+def test_load_factor_vector_against_overload(tmp_path, cli_main):
+    """--load-factor 0,0,5 loads the bearings axially with 5x what 1 g along x loads them
+    radially (Σ bearing forces balance the rotor's inertia), and is recorded in results.nc."""
+
+    def sums(out):
+        (row,) = jg.io.read_summary_csv(tmp_path / out / "summary.csv")
+        return {c: sum(row[f"bearing{i}_{c}_mean"] for i in range(1, 5)) for c in "xyz"}, row
+
+    runs = {}
+    for name, flags in (("g0", ["--overload", "0"]), ("g1", ["--load-factor", "1,0,0"]),
+                        ("z5", ["--load-factor", "0,0,5"])):
+        code, _, err = cli_main("run", "centrifuge_rig", *flags, "--out", name, "--quiet",
+                                *SHORT)
+        assert code == 0, err
+        runs[name] = sums(name)
+    (s0, _), (s1, r1), (s5, r5) = runs["g0"], runs["g1"], runs["z5"]
+    m_g = s1["x"] - s0["x"]  # rotor weight, N (sign of the bearing-load convention)
+    assert abs(m_g) > 1.0
+    np.testing.assert_allclose(s5["z"] - s0["z"], 5.0 * m_g, rtol=2e-2)
+    np.testing.assert_allclose(s5["x"], s0["x"], atol=2e-2 * abs(m_g))  # nothing along x
+    assert r1["overload_g"] == 1.0 and r5["overload_g"] == 0.0
+    with xr.open_dataset(tmp_path / "z5" / "results.nc") as ds:
+        assert list(ds.attrs["load_factor_g"]) == [0.0, 0.0, 5.0]
+
+
+def test_lazy_package_exports():
+    """The lazy jaxgear/__init__: every public name resolves, and importing the submodule
+    `jaxgear.sweep` does not shadow the function `jg.sweep`."""
+    import importlib
+
+    import jaxgear.sweep  # noqa: F401
+
+    assert callable(jg.sweep) and jg.sweep.__module__ == "jaxgear.sweep"
+    for name in jg.__all__:
+        assert getattr(jg, name) is not None, name
+    assert jg.Sweep is importlib.import_module("jaxgear.sweep").Sweep
+    with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
+        jg.nonsense  # noqa: B018

@@ -161,3 +161,19 @@ def test_summary_descriptions_name_bearings_and_units():
     assert "backlash half gap b" in io.summary_description("dte_mean")
     assert io.summary_units("mesh_force_normal_mean") == "N"
     assert io.summary_units("casing_accel_x_mean") == "m/s^2"
+
+
+def test_outputs_page_defines_every_output():
+    import pathlib
+    import re
+
+    page = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "outputs.md").read_text()
+    for n in jg.SUMMARY_NAMES:  # every summary name with its unit in the table
+        assert re.search(rf"\| `{n}` \| {re.escape(io.summary_units(n))} \| ", page), n
+    ds = io.response_to_xarray(syn.response(), case=jg.cases.centrifuge_rig(), overload_g=0.0)
+    for v in list(ds.data_vars) + list(ds.coords) + list(ds.attrs):
+        if v.endswith("_spectrum") or v in jg.SUMMARY_NAMES:
+            continue
+        stem = v.replace("mesh_force_", "") if v.startswith("mesh_force_") else v
+        assert f"`{v}`" in page or f"_{stem}`" in page, v
+    assert not re.search(r"MODEL\.md|DESIGN\.md|\.\./shared|[Ii]ssue", page)

@@ -1,4 +1,4 @@
-"""Metrics (MODEL.md §7): amplitudes by projection, spectra, rms / p2p, frequency labels."""
+"""Metrics (docs/outputs.md): amplitudes by projection, spectra, rms / p2p, frequency labels."""
 
 import jax
 import jax.numpy as jnp
@@ -106,7 +106,7 @@ def test_spectrum_numpy_in_numpy_out_and_axis():
     assert isinstance(A, np.ndarray) and A.dtype == np.float64 and A.shape == (2, f.shape[0])
     i = int(np.argmin(np.abs(f - F_M)))
     np.testing.assert_allclose(A[:, i], [2.0, 4.0], rtol=1e-12)
-    f2, A2 = amplitude_spectrum(np.stack([x, 2 * x], axis=-1), fs, axis=0)
+    _, A2 = amplitude_spectrum(np.stack([x, 2 * x], axis=-1), fs, axis=0)
     np.testing.assert_allclose(A2.T, A, rtol=1e-12, atol=1e-12)
     assert sample_rate_of(np.asarray(ts)) == pytest.approx(fs, rel=1e-9)
 
