@@ -37,8 +37,8 @@ _EXPORTS: dict[str, str] = {
     "Settings": ".case",
     "Shaft": ".case",
     "ShaftSegment": ".case",
-    "load_case": ".case",
-    "save_case": ".case",
+    "load_case": ".casefile",
+    "save_case": ".casefile",
     "Gearbox": ".gearbox",
     "build": ".gearbox",
     "AbstractManeuver": ".maneuver",
@@ -67,8 +67,8 @@ _EXPORTS: dict[str, str] = {
 }
 
 # subpackages and modules reachable as attributes (`jg.cases.agb()`, `jg.metrics`, ...)
-_SUBMODULES = ("cases", "case", "metrics", "io", "plot", "units", "solve", "sweep", "gearbox",
-               "maneuver", "bearing", "sensitivity", "design", "substructure", "fe", "gear")
+_SUBMODULES = ("cases", "case", "casefile", "metrics", "io", "plot", "units", "solve", "sweep",
+               "gearbox", "maneuver", "bearing", "sensitivity", "design", "substructure", "fe", "gear")
 
 __all__ = [
     "G0",

@@ -196,7 +196,8 @@ def _fix_negative_values(argv: list[str]) -> list[str]:
 def _load(spec: str):
     """(case, source label, folder for relative paths)."""
     from . import cases
-    from .case import CaseError, load_case
+    from .case import CaseError
+    from .casefile import load_case
 
     path = pathlib.Path(spec)
     if spec in cases.BUILTIN and not path.is_file():
@@ -579,7 +580,7 @@ def docs_references(text: str) -> str:
 
 def _cmd_cases(args) -> int:
     from . import cases
-    from .case import save_case
+    from .casefile import save_case
 
     for name in sorted(cases.BUILTIN):
         c = cases.get(name)

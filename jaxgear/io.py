@@ -267,7 +267,7 @@ def _histories(res, batched: bool) -> dict[str, tuple[tuple[str, ...], np.ndarra
 def _case_attrs(case) -> dict[str, Any]:
     if case is None:
         return {}
-    from .case import case_to_toml
+    from .casefile import case_to_toml
 
     return {"case_name": case.name, "case_toml": case_to_toml(case)}
 

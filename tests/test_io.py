@@ -33,7 +33,7 @@ def test_response_dataset_layout_and_values():
     assert not any("MODEL.md" in t or "DESIGN.md" in t for t in texts)
     assert ds.attrs["case_name"] == "centrifuge_rig"
     assert jg.load_case  # provenance: the attribute is the full case file
-    assert ds.attrs["case_toml"] == jg.case.case_to_toml(case)
+    assert ds.attrs["case_toml"] == jg.casefile.case_to_toml(case)
     assert ds.attrs["jaxgear_version"] == jg.__version__
     # bearing 2 components and angle against the closed form
     b2 = ds.bearing_load.isel(bearing=1).mean("time")
@@ -67,7 +67,7 @@ def test_sweep_dataset_netcdf_round_trip(tmp_path):
     assert "case_toml" not in ds.attrs and list(ds.bearing.values)[0] == "bearing1"
     rig = jg.cases.centrifuge_rig()
     ds_case = sw.to_xarray(case=rig)  # carries the case text, as results.nc from the CLI
-    assert ds_case.attrs["case_toml"] == jg.case.case_to_toml(rig)
+    assert ds_case.attrs["case_toml"] == jg.casefile.case_to_toml(rig)
     assert ds.bearing_load.dims == ("overload_g", "time", "bearing", "component")
     np.testing.assert_array_equal(ds.overload_g.values, [-10.0, 0.0, 10.0])
     np.testing.assert_allclose(ds.input_disp_x_mean.values, [0.0, 1e-6, 2e-6], atol=1e-18)
