@@ -328,10 +328,11 @@ def _mesh_m_n(case) -> float:
 def check_result(res, labels: list[str], source: str, case) -> None:
     """Raise a one-line :class:`CLIError` (exit 3) if any case of `res` failed or left the model.
 
-    The one place where the CLI judges a result: the solver's result code, then non-finite
-    values anywhere in the response, then the validity ranges of the mesh model (centre-distance
-    offset within the stiffness fit range ±0.06 m_n; mesh stiffness, contact length and backlash
-    not negative).
+    The one place where the CLI judges a result (the coordinator may switch it to the core's
+    result helper). In this order, the first that applies names the cause: a finite sample
+    outside the validity ranges of the mesh model (centre-distance offset within the stiffness
+    fit range ±0.06 m_n; mesh stiffness, contact length and backlash not negative), then NaN
+    anywhere in the response, then the solver's result code, then any other non-finite value.
 
     **Arguments:**
 
@@ -349,30 +350,14 @@ def check_result(res, labels: list[str], source: str, case) -> None:
     def per_case(x):
         return np.asarray(x, dtype=float).reshape(n, -1)
 
-    why = [None] * n
-    for i in range(n):
-        if codes[i] == int(dfx.RESULTS.max_steps_reached._value):
-            why[i] = (f"the step limit settings.max_steps = {case.settings.max_steps} was "
-                      "reached; raise max_steps in [settings] or shorten the duration")
-        elif codes[i] != 0:
-            why[i] = _one_line(dfx.RESULTS._index_to_message[int(codes[i])])
-    # non-finite values: name the first quantity where they appear
-    leaves = {"state": res.q, "velocity": res.qdot, "bearing loads": res.bearing_loads,
-              "casing acceleration": res.accel_measurement,
-              **{f"mesh {k.replace('_', ' ')}": v for k, v in res.mesh.items()}}
-    for name, x in leaves.items():
-        bad = ~np.all(np.isfinite(per_case(x)), axis=-1)
-        for i in np.flatnonzero(bad):
-            if why[i] is None:
-                why[i] = (f"the {name} became non-finite (NaN or inf): the state left the "
-                          "model's range")
+    why: list[str | None] = [None] * n
     m_n = _mesh_m_n(case)
     da_max = 0.06 * m_n
     mesh = {k: per_case(v) for k, v in res.mesh.items()}
+    # 1. a quantity outside its range while still finite: the cause, whatever happened after
     for i in range(n):
-        if why[i] is not None:
-            continue
         da = mesh["center_distance_offset"][i]
+        da = np.where(np.isfinite(da), da, 0.0)
         j = int(np.argmax(np.abs(da)))
         if abs(da[j]) > da_max:
             why[i] = (f"the centre-distance offset Δa reached {da[j] * 1e6:.4g} µm, outside "
@@ -381,10 +366,30 @@ def check_result(res, labels: list[str], source: str, case) -> None:
         for key, what, unit, fac in (("stiffness", "mesh stiffness", "N/µm", 1e-6),
                                      ("contact_length", "contact length", "mm", 1e3),
                                      ("backlash", "backlash half gap", "µm", 1e6)):
-            lo = float(np.min(mesh[key][i]))
+            x = mesh[key][i]
+            lo = float(np.min(np.where(np.isfinite(x), x, 0.0)))
             if lo < 0.0:
                 why[i] = f"the {what} became negative ({lo * fac:.4g} {unit})"
                 break
+    # 2. NaN anywhere (unreached samples of a failed solve are inf, not NaN): name the first
+    leaves = {"state": res.q, "velocity": res.qdot, "bearing loads": res.bearing_loads,
+              "casing acceleration": res.accel_measurement,
+              **{f"mesh {k.replace('_', ' ')}": v for k, v in res.mesh.items()}}
+    for name, x in leaves.items():
+        for i in np.flatnonzero(np.any(np.isnan(per_case(x)), axis=-1)):
+            if why[i] is None:
+                why[i] = f"the {name} became NaN: the state left the model's range"
+    # 3. the solver's own result code, 4. anything else non-finite
+    for i in range(n):
+        if why[i] is not None:
+            continue
+        if codes[i] == int(dfx.RESULTS.max_steps_reached._value):
+            why[i] = (f"the step limit settings.max_steps = {case.settings.max_steps} was "
+                      "reached; raise max_steps in [settings] or shorten the duration")
+        elif codes[i] != 0:
+            why[i] = _one_line(dfx.RESULTS._index_to_message[int(codes[i])])
+        elif not all(np.all(np.isfinite(per_case(x)[i])) for x in leaves.values()):
+            why[i] = "the state became infinite: the state left the model's range"
     bad = [i for i in range(n) if why[i] is not None]
     if bad:
         where = ", ".join(labels[j] for j in bad[:5]) + (" ..." if len(bad) > 5 else "")
@@ -434,7 +439,16 @@ def _prepare(args, n_stages: int):
 
 
 def _setup_jax() -> None:
-    """Float64 and the persistent compilation cache, for the computing commands only."""
+    """Float64 and the persistent compilation cache, for the computing commands only.
+
+    Also `EQX_ON_ERROR=nan` unless the user set it: JAX does not write programs that hold host
+    callbacks (which `eqx.error_if` uses to raise) to its persistent cache, so with raising
+    checks inside the solve every run would recompile it. The checks then give NaN, which
+    :func:`check_result` turns into the one-line failure (exit 3).
+    """
+    import os
+
+    os.environ.setdefault("EQX_ON_ERROR", "nan")
     import jax
 
     jax.config.update("jax_enable_x64", True)

@@ -246,7 +246,7 @@ def test_validity_guards_exit_3_one_line_no_output(tmp_path, cli_main, overload,
     assert lines[-1].startswith(f"jaxgear: error: built-in case 'centrifuge_rig': solver failure "
                                 f"at overload {label} g: the "), err
     assert any(q in lines[-1] for q in ("centre-distance offset", "centre distance",
-                                        "non-finite", "negative")), err
+                                        "NaN", "negative")), err
     assert sum(ln.startswith("jaxgear: error:") for ln in lines) == 1
     assert "Traceback" not in err and "%|" not in err and out == ""
     assert not (tmp_path / "o").exists()
@@ -284,7 +284,17 @@ def test_check_result_names_each_range(tmp_path):
     assert "contact length became negative" in failing(contact_length=jnp.full(syn.T, -1e-3))
     assert "backlash half gap became negative" in failing(backlash=jnp.full(syn.T, -1e-6))
     nan = jnp.full(syn.T, jnp.nan)
-    assert "mesh contact stress became non-finite" in failing(contact_stress=nan)
+    assert "mesh contact stress became NaN" in failing(contact_stress=nan)
+    # the first cause wins: a range violation before the NaN it led to, NaN before the step
+    # limit it led to; unreached samples (inf) of a failed solve leave the solver's reason
+    assert "Δa reached" in failing(center_distance_offset=da.at[5:].set(jnp.nan), stiffness=nan)
+    import diffrax as dfx
+
+    stuck = dataclasses.replace(ok, result=dfx.RESULTS.max_steps_reached)
+    for x, reason in ((jnp.nan, "became NaN"), (jnp.inf, "the step limit settings.max_steps")):
+        r = dataclasses.replace(stuck, mesh={**ok.mesh, "dte": ok.mesh["dte"].at[9:].set(x)})
+        with pytest.raises(cli.CLIError, match=reason):
+            cli.check_result(r, ["overload 7 g"], "rig", case)
 
 
 def test_version_and_help_do_not_import_jax(tmp_path):
