@@ -332,7 +332,7 @@ def check_result(res, labels: list[str], source: str, case) -> None:
     result helper). In this order, the first that applies names the cause: a finite sample
     outside the validity ranges of the mesh model (centre-distance offset within the stiffness
     fit range ±0.06 m_n; mesh stiffness, contact length and backlash not negative), then NaN
-    anywhere in the response, then the solver's result code, then any other non-finite value.
+    in the solver's state, then the solver's result code, then any other non-finite value.
 
     **Arguments:**
 
@@ -371,15 +371,12 @@ def check_result(res, labels: list[str], source: str, case) -> None:
             if lo < 0.0:
                 why[i] = f"the {what} became negative ({lo * fac:.4g} {unit})"
                 break
-    # 2. NaN anywhere (unreached samples of a failed solve are inf, not NaN): name the first
-    leaves = {"state": res.q, "velocity": res.qdot, "bearing loads": res.bearing_loads,
-              "casing acceleration": res.accel_measurement,
-              **{f"mesh {k.replace('_', ' ')}": v for k, v in res.mesh.items()}}
-    for name, x in leaves.items():
+    # 2. NaN in the solver's state (samples a failed solve did not reach are inf, not NaN)
+    for name, x in (("state", res.q), ("velocity", res.qdot)):
         for i in np.flatnonzero(np.any(np.isnan(per_case(x)), axis=-1)):
             if why[i] is None:
-                why[i] = f"the {name} became NaN: the state left the model's range"
-    # 3. the solver's own result code, 4. anything else non-finite
+                why[i] = f"the {name} became NaN: it left the model's range"
+    # 3. the solver's own result code
     for i in range(n):
         if why[i] is not None:
             continue
@@ -388,8 +385,14 @@ def check_result(res, labels: list[str], source: str, case) -> None:
                       "reached; raise max_steps in [settings] or shorten the duration")
         elif codes[i] != 0:
             why[i] = _one_line(dfx.RESULTS._index_to_message[int(codes[i])])
-        elif not all(np.all(np.isfinite(per_case(x)[i])) for x in leaves.values()):
-            why[i] = "the state became infinite: the state left the model's range"
+    # 4. any other non-finite value: name the first quantity
+    leaves = {"state": res.q, "velocity": res.qdot, "bearing loads": res.bearing_loads,
+              "casing acceleration": res.accel_measurement,
+              **{f"mesh {k.replace('_', ' ')}": v for k, v in res.mesh.items()}}
+    for name, x in leaves.items():
+        for i in np.flatnonzero(~np.all(np.isfinite(per_case(x)), axis=-1)):
+            if why[i] is None:
+                why[i] = f"the {name} became non-finite: the state left the model's range"
     bad = [i for i in range(n) if why[i] is not None]
     if bad:
         where = ", ".join(labels[j] for j in bad[:5]) + (" ..." if len(bad) > 5 else "")

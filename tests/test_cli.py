@@ -117,8 +117,8 @@ def test_sweep_example_case_end_to_end(tmp_path, cache_dir):
     assert r.returncode == 0, r.stderr[-3000:]
     assert r.stderr == ""  # --quiet: no progress
     _check_outputs(tmp_path / "sw", 3, ("sweep_bearing_loads", "sweep_mesh"))
-    with open(tmp_path / "sw" / "summary.csv") as fh:
-        assert [float(row["overload_g"]) for row in csv.DictReader(fh)] == [-10.0, 0.0, 10.0]
+    rows = jg.io.read_summary_csv(tmp_path / "sw" / "summary.csv")  # skips the units row
+    assert [row["overload_g"] for row in rows] == [-10.0, 0.0, 10.0]
 
 
 def _bad(tmp_path, old, new, case=None):
@@ -284,15 +284,17 @@ def test_check_result_names_each_range(tmp_path):
     assert "contact length became negative" in failing(contact_length=jnp.full(syn.T, -1e-3))
     assert "backlash half gap became negative" in failing(backlash=jnp.full(syn.T, -1e-6))
     nan = jnp.full(syn.T, jnp.nan)
-    assert "mesh contact stress became NaN" in failing(contact_stress=nan)
+    assert "mesh contact stress became non-finite" in failing(contact_stress=nan)
     # the first cause wins: a range violation before the NaN it led to, NaN before the step
     # limit it led to; unreached samples (inf) of a failed solve leave the solver's reason
     assert "Δa reached" in failing(center_distance_offset=da.at[5:].set(jnp.nan), stiffness=nan)
     import diffrax as dfx
 
     stuck = dataclasses.replace(ok, result=dfx.RESULTS.max_steps_reached)
-    for x, reason in ((jnp.nan, "became NaN"), (jnp.inf, "the step limit settings.max_steps")):
-        r = dataclasses.replace(stuck, mesh={**ok.mesh, "dte": ok.mesh["dte"].at[9:].set(x)})
+    for x, reason in ((jnp.nan, "the state became NaN"),
+                      (jnp.inf, "the step limit settings.max_steps")):
+        r = dataclasses.replace(stuck, q=ok.q.at[9:].set(x),
+                                mesh={**ok.mesh, "dte": ok.mesh["dte"].at[9:].set(jnp.nan)})
         with pytest.raises(cli.CLIError, match=reason):
             cli.check_result(r, ["overload 7 g"], "rig", case)
 
