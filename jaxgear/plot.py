@@ -200,6 +200,10 @@ def _legend_outside(ax) -> None:
               frameon=False)
 
 
+# line styles of bearings 1..4: curves that coincide (symmetric shafts) stay visible
+_STYLES = ("-", (0, (5, 3)), (0, (1.5, 2)), (0, (6, 2, 1.5, 2)))
+
+
 def _bearing_labels(bearing_names: Sequence[str] | None) -> list[str]:
     if bearing_names is None:
         return [f"bearing {i}" for i in range(1, 5)]
@@ -229,16 +233,16 @@ def plot_bearing_loads(obj, ax=None, *, case_index: int | None = None,
         og = np.asarray(obj.overload_g)
         ys = [np.asarray(obj.summary[f"bearing{i}_radial_mean"]) for i in range(1, 5)]
         unit, fac = _display("force", np.concatenate(ys))
-        for lab, y in zip(labels, ys):
-            ax.plot(og, y * fac, "o-", ms=3, label=lab)
+        for lab, y, ls in zip(labels, ys, _STYLES):
+            ax.plot(og, y * fac, marker="o", ls=ls, ms=3, label=lab)
         ax.set_xlabel("overload along body x [g]")
         ax.set_ylabel(f"mean radial bearing load [{unit}]")
     else:
         ts = _pick(np.asarray(obj.ts), case_index, "time axis")
         ys = [_signal(obj, f"bearing{i}_radial", case_index) for i in range(1, 5)]
         unit, fac = _display("force", np.concatenate(ys))
-        for lab, y in zip(labels, ys):
-            ax.plot(ts * 1e3, y * fac, lw=0.9, label=lab)
+        for lab, y, ls in zip(labels, ys, _STYLES):
+            ax.plot(ts * 1e3, y * fac, lw=1.1, ls=ls, label=lab)
         ax.set_xlabel("time [ms]")
         ax.set_ylabel(f"radial bearing load [{unit}]")
     _legend_outside(ax)
