@@ -331,8 +331,8 @@ def check_result(res, labels: list[str], source: str, case) -> None:
     The one place where the CLI judges a result (the coordinator may switch it to the core's
     result helper). In this order, the first that applies names the cause: a finite sample
     outside the validity ranges of the mesh model (centre-distance offset within the stiffness
-    fit range ±0.06 m_n; mesh stiffness, contact length and backlash not negative), then NaN
-    in the solver's state, then the solver's result code, then any other non-finite value.
+    fit range ±0.06 m_n; mesh stiffness, contact length and backlash not negative), then a
+    non-finite static equilibrium, then the solver's result code, then any non-finite value.
 
     **Arguments:**
 
@@ -371,12 +371,11 @@ def check_result(res, labels: list[str], source: str, case) -> None:
             if lo < 0.0:
                 why[i] = f"the {what} became negative ({lo * fac:.4g} {unit})"
                 break
-    # 2. NaN in the solver's state (samples a failed solve did not reach are inf, not NaN)
-    for name, x in (("state", res.q), ("velocity", res.qdot)):
-        for i in np.flatnonzero(np.any(np.isnan(per_case(x)), axis=-1)):
-            if why[i] is None:
-                why[i] = f"the {name} became NaN: it left the model's range"
-    # 3. the solver's own result code
+    # 2. a non-finite static equilibrium: the load itself is beyond the model
+    for i in np.flatnonzero(~np.all(np.isfinite(per_case(res.q_static)), axis=-1)):
+        if why[i] is None:
+            why[i] = "the static equilibrium became non-finite: the load left the model's range"
+    # 3. the solver's own result code (samples a failed solve did not reach are non-finite)
     for i in range(n):
         if why[i] is not None:
             continue

@@ -246,7 +246,7 @@ def test_validity_guards_exit_3_one_line_no_output(tmp_path, cli_main, overload,
     assert lines[-1].startswith(f"jaxgear: error: built-in case 'centrifuge_rig': solver failure "
                                 f"at overload {label} g: the "), err
     assert any(q in lines[-1] for q in ("centre-distance offset", "centre distance",
-                                        "NaN", "negative")), err
+                                        "non-finite", "negative")), err
     assert sum(ln.startswith("jaxgear: error:") for ln in lines) == 1
     assert "Traceback" not in err and "%|" not in err and out == ""
     assert not (tmp_path / "o").exists()
@@ -290,13 +290,13 @@ def test_check_result_names_each_range(tmp_path):
     assert "Δa reached" in failing(center_distance_offset=da.at[5:].set(jnp.nan), stiffness=nan)
     import diffrax as dfx
 
-    stuck = dataclasses.replace(ok, result=dfx.RESULTS.max_steps_reached)
-    for x, reason in ((jnp.nan, "the state became NaN"),
-                      (jnp.inf, "the step limit settings.max_steps")):
-        r = dataclasses.replace(stuck, q=ok.q.at[9:].set(x),
-                                mesh={**ok.mesh, "dte": ok.mesh["dte"].at[9:].set(jnp.nan)})
-        with pytest.raises(cli.CLIError, match=reason):
-            cli.check_result(r, ["overload 7 g"], "rig", case)
+    stuck = dataclasses.replace(ok, result=dfx.RESULTS.max_steps_reached,
+                                q=ok.q.at[9:].set(jnp.nan))
+    with pytest.raises(cli.CLIError, match="the step limit settings.max_steps"):
+        cli.check_result(stuck, ["overload 7 g"], "rig", case)
+    diverged = dataclasses.replace(stuck, q_static=ok.q_static.at[0].set(jnp.nan))
+    with pytest.raises(cli.CLIError, match="the static equilibrium became non-finite"):
+        cli.check_result(diverged, ["overload 7 g"], "rig", case)
 
 
 def test_version_and_help_do_not_import_jax(tmp_path):
