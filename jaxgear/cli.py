@@ -34,8 +34,16 @@ import time
 import warnings
 from collections.abc import Callable
 
-__all__ = ["main", "parse_overloads", "parse_load_factor", "Subcommand", "SUBCOMMANDS",
-           "CLIError", "EXIT_INPUT", "EXIT_SOLVER"]
+__all__ = [
+    "EXIT_INPUT",
+    "EXIT_SOLVER",
+    "SUBCOMMANDS",
+    "CLIError",
+    "Subcommand",
+    "main",
+    "parse_load_factor",
+    "parse_overloads",
+]
 
 EXIT_INPUT = 2
 EXIT_SOLVER = 3
@@ -63,7 +71,7 @@ def parse_overloads(text: str) -> list[float]:
             if (stop - start) / step < -1e-9:
                 raise CLIError(f"--overloads {text!r}: the step {step:g} g does not lead from "
                                f"{start:g} to {stop:g} g")
-            n = int(math.floor((stop - start) / step + 1e-9)) + 1
+            n = math.floor((stop - start) / step + 1e-9) + 1
             if n > _MAX_CASES:
                 raise CLIError(f"--overloads {text!r}: {n} cases (at most {_MAX_CASES})")
             return [start + i * step for i in range(n)]
@@ -243,7 +251,7 @@ def _resolve(case, base: pathlib.Path, source: str):
 
                 for f in ("K_path", "M_path"):
                     scipy.io.mmread(getattr(c, f))
-    except (Exception, SystemExit) as e:  # any reader failure is a bad input file
+    except (Exception, SystemExit) as e:  # noqa: BLE001 -- any reader failure is a bad file
         what = "path" if isinstance(c, MeshCasing) else "K_path/M_path"
         raise CLIError(f"{source}: casing.{what}: cannot read the file: "
                        f"{type(e).__name__}: {_one_line(e)}") from None

@@ -41,24 +41,24 @@ import numpy as np
 from .metrics import amplitude_spectrum, sample_rate_of
 
 __all__ = [
-    "MESH_UNITS",
-    "summary_units",
-    "summary_description",
-    "bearing_names",
-    "summary_label",
-    "SUMMARY_QUANTITIES",
-    "response_to_xarray",
-    "sweep_to_xarray",
-    "summary_rows",
-    "write_summary_csv",
-    "read_summary_csv",
-    "summary_csv_units",
-    "write_results",
     "MANIFEST",
-    "enable_compilation_cache",
-    "default_compilation_cache_dir",
-    "SUMMARY_CSV",
+    "MESH_UNITS",
     "RESULTS_NC",
+    "SUMMARY_CSV",
+    "SUMMARY_QUANTITIES",
+    "bearing_names",
+    "default_compilation_cache_dir",
+    "enable_compilation_cache",
+    "read_summary_csv",
+    "response_to_xarray",
+    "summary_csv_units",
+    "summary_description",
+    "summary_label",
+    "summary_rows",
+    "summary_units",
+    "sweep_to_xarray",
+    "write_results",
+    "write_summary_csv",
 ]
 
 SUMMARY_CSV = "summary.csv"
@@ -159,7 +159,7 @@ def summary_units(name: str) -> str:
         raise ValueError(f"summary_units: unknown summary metric name {name!r}") from None
     if stat == "angle_deg":
         return "deg"
-    if base.startswith("bearing") or base.startswith("mesh_force"):
+    if base.startswith(("bearing", "mesh_force")):
         return "N"
     if base == "mesh_stiffness":
         return "N/m"

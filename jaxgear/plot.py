@@ -30,15 +30,15 @@ from .units import G0
 
 __all__ = [
     "QUANTITIES",
-    "plot_time_history",
-    "plot_spectrum",
-    "plot_bearing_loads",
-    "plot_sweep",
-    "run_figures",
-    "sweep_figures",
     "RUN_FIGURES",
     "SWEEP_FIGURES",
     "ZOOM_PERIODS",
+    "plot_bearing_loads",
+    "plot_spectrum",
+    "plot_sweep",
+    "plot_time_history",
+    "run_figures",
+    "sweep_figures",
 ]
 
 _AXES = {"x": 0, "y": 1, "z": 2}

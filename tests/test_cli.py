@@ -27,7 +27,7 @@ def cache_dir(tmp_path_factory):
 def _run(args, tmp_path, cache, timeout=600):
     env = dict(os.environ, JAXGEAR_CACHE=str(cache))
     return subprocess.run([sys.executable, "-m", "jaxgear.cli", *args], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True, timeout=timeout, check=False)
 
 
 @pytest.fixture
@@ -257,11 +257,10 @@ def test_check_result_names_each_range(tmp_path):
     """The adapter on synthetic responses: each validity range gives its own one-line reason."""
     import dataclasses
 
+    import _synthetic as syn
     import jax.numpy as jnp
 
     from jaxgear import cli
-
-    import _synthetic as syn
 
     case = jg.cases.centrifuge_rig()
     m_n = case.gear_pair.module_n
@@ -311,7 +310,7 @@ def test_version_and_help_do_not_import_jax(tmp_path):
         "print('JAX_IMPORTED' if 'jax' in sys.modules else 'NO_JAX')\n"
     )
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
-                       timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                       timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT)), check=False)
     assert r.returncode == 0, r.stderr
     assert f"jaxgear {jg.__version__}" in r.stdout and "--load-factor" in r.stdout
     assert r.stdout.strip().endswith("NO_JAX"), r.stdout[-500:]

@@ -2,14 +2,13 @@
 
 import math
 
+import _synthetic as syn
 import numpy as np
 import pytest
 import xarray as xr
 
 import jaxgear as jg
 from jaxgear import io
-
-import _synthetic as syn
 
 
 def test_response_dataset_layout_and_values():
@@ -64,7 +63,7 @@ def test_response_with_overload_has_sweep_layout():
 def test_sweep_dataset_netcdf_round_trip(tmp_path):
     sw = syn.sweep()
     ds = sw.to_xarray()  # Sweep.to_xarray goes through io.sweep_to_xarray
-    assert "case_toml" not in ds.attrs and list(ds.bearing.values)[0] == "bearing1"
+    assert "case_toml" not in ds.attrs and str(ds.bearing.values[0]) == "bearing1"
     rig = jg.cases.centrifuge_rig()
     ds_case = sw.to_xarray(case=rig)  # carries the case text, as results.nc from the CLI
     assert ds_case.attrs["case_toml"] == jg.casefile.case_to_toml(rig)

@@ -26,7 +26,7 @@ F_2 = F_1 * 23 / 57
 
 def _signal(n_periods=6, fs=25600.0):
     """Offset + f_m (amp 2) + 2 f_m (amp 0.5) + 3 f_m (amp 0.1) over whole mesh periods."""
-    n = int(round(n_periods / F_M * fs))
+    n = round(n_periods / F_M * fs)
     fs = n * F_M / n_periods  # exact whole periods
     ts = 0.005 + np.arange(n) / fs
     x = (3.0 + 2.0 * np.cos(2 * np.pi * F_M * ts + 0.3) + 0.5 * np.sin(2 * np.pi * 2 * F_M * ts)
@@ -45,7 +45,7 @@ def test_amplitude_at_sum_of_sinusoids_whole_periods():
 
 
 def test_amplitude_spectrum_line_heights_and_grid():
-    ts, x, fs = _signal()
+    _, x, fs = _signal()
     f, A = amplitude_spectrum(x, fs)
     f, A = np.asarray(f), np.asarray(A)
     n = x.shape[0]

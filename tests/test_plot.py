@@ -2,14 +2,13 @@
 
 import io as _io
 
+import _synthetic as syn
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
 from PIL import Image
 
 from jaxgear import plot
-
-import _synthetic as syn
 
 
 def _ax():
