@@ -17,8 +17,9 @@ Conventions (SI: m, rad):
   $T_1$, the tangency point of the LoA with the pinion base circle, towards $T_2$ (wheel base
   circle): $\overline{T_1T_2} = a_w \sin\alpha_{wt}$. Active contact runs from $A$ (start,
   wheel tip) to $E$ (end, pinion tip) when the pinion drives.
-- Tip radius $r_a = r + m_n (h_a^* + x)$ (no tip shortening, as MODEL.md §3.1), root radius
-  $r_f = r - m_n (h_f^* - x)$.
+- Tip radius $r_a = r + m_n (h_a^* + x)$ and root radius $r_f = r - m_n (h_f^* - x)$ from
+  the basic rack, unless a drawing's tip or root diameter is given (`d_a1`, `d_f1`, ...;
+  e.g. a tip shortened to keep the tip clearance of a shifted pair).
 - Backlash figures are the **total** (both-flank) normal backlash $j_{bn}$, measured along
   the flank normal; the mesh element's half-gap is $j_{bn}/2$.
 """
@@ -141,6 +142,9 @@ class GearPairGeometry(eqx.Module):
       coefficient $\rho_{aP0}^*$), -.
     - `a_w`: nominal operating centre distance, m.
     - `z1`, `z2`: numbers of teeth of pinion and wheel (static ints).
+    - `d_a1`, `d_a2`: tip diameters as drawn, m, or `None` for the basic rack's
+      $2(r + m_n(h_a^* + x))$.
+    - `d_f1`, `d_f2`: root diameters as drawn, m, or `None` for $2(r - m_n(h_f^* - x))$.
     """
 
     m_n: RealScalar
@@ -155,6 +159,10 @@ class GearPairGeometry(eqx.Module):
     a_w: RealScalar
     z1: int = eqx.field(static=True)
     z2: int = eqx.field(static=True)
+    d_a1: RealScalar | None = None
+    d_a2: RealScalar | None = None
+    d_f1: RealScalar | None = None
+    d_f2: RealScalar | None = None
 
     def __check_init__(self):
         # The static tooth numbers are always concrete; the array fields are validated by
@@ -208,22 +216,30 @@ class GearPairGeometry(eqx.Module):
 
     @property
     def ra1(self) -> RealScalar:
-        """Pinion tip radius $r_{a1} = r_1 + m_n(h_a^* + x_1)$, m."""
+        """Pinion tip radius: $d_{a1}/2$ if given, else $r_1 + m_n(h_a^* + x_1)$, m."""
+        if self.d_a1 is not None:
+            return 0.5 * self.d_a1
         return self.r1 + self.m_n * (self.ha + self.x1)
 
     @property
     def ra2(self) -> RealScalar:
-        """Wheel tip radius $r_{a2} = r_2 + m_n(h_a^* + x_2)$, m."""
+        """Wheel tip radius: $d_{a2}/2$ if given, else $r_2 + m_n(h_a^* + x_2)$, m."""
+        if self.d_a2 is not None:
+            return 0.5 * self.d_a2
         return self.r2 + self.m_n * (self.ha + self.x2)
 
     @property
     def rf1(self) -> RealScalar:
-        """Pinion root radius $r_{f1} = r_1 - m_n(h_f^* - x_1)$, m."""
+        """Pinion root radius: $d_{f1}/2$ if given, else $r_1 - m_n(h_f^* - x_1)$, m."""
+        if self.d_f1 is not None:
+            return 0.5 * self.d_f1
         return self.r1 - self.m_n * (self.hf - self.x1)
 
     @property
     def rf2(self) -> RealScalar:
-        """Wheel root radius $r_{f2} = r_2 - m_n(h_f^* - x_2)$, m."""
+        """Wheel root radius: $d_{f2}/2$ if given, else $r_2 - m_n(h_f^* - x_2)$, m."""
+        if self.d_f2 is not None:
+            return 0.5 * self.d_f2
         return self.r2 - self.m_n * (self.hf - self.x2)
 
     @property
@@ -636,6 +652,10 @@ def gear_pair(
     hf: ScalarLike = 1.25,
     rho_f: ScalarLike = 0.38,
     a_w: ScalarLike | None = None,
+    d_a1: ScalarLike | None = None,
+    d_a2: ScalarLike | None = None,
+    d_f1: ScalarLike | None = None,
+    d_f2: ScalarLike | None = None,
     check: bool = True,
 ) -> GearPairGeometry:
     r"""Build (and validate) the geometry of an external involute gear pair (ISO 21771).
@@ -656,10 +676,13 @@ def gear_pair(
     - `a_w`: nominal operating centre distance, m. Default: $a = r_1 + r_2$ when
       $x_1 + x_2 = 0$, otherwise the zero-backlash working centre distance
       (:func:`working_centre_distance`).
+    - `d_a1`, `d_a2`: tip diameters as drawn (e.g. with tip shortening), m; default `None`:
+      $2(r + m_n(h_a^* + x))$ from the basic rack.
+    - `d_f1`, `d_f2`: root diameters as drawn, m; default `None`: $2(r - m_n(h_f^* - x))$.
     - `check`: validate the pair (needs concrete values; skipped automatically when an input
       is a JAX tracer, e.g. inside `jit`/`vmap`). Checks, in this order: input ranges
       ($z \ge 1$, $m_n > 0$, $\alpha_n$, $\beta$, $b > 0$, $h_a^*, h_f^* > 0$,
-      $\rho_f^* \ge 0$), the centre distance ($|\cos\alpha_{wt}| \le 1$, tip/root clearance
+      $\rho_f^* \ge 0$, given diameters finite with $d_f < d_a$), the centre distance ($|\cos\alpha_{wt}| \le 1$, tip/root clearance
       $a_w - r_{a1} - r_{f2} \ge 0$ and mirror), tips outside the base circles, undercut of
       either gear ($x < x'_{min}$, :func:`undercut_limit`), pointed teeth (normal tip
       thickness $s_{an} < 0.2\,m_n$), interference ($s_A < 0$: the wheel tip reaches beyond
@@ -690,8 +713,13 @@ def gear_pair(
         a_w=f(0.0),
         z1=z1,
         z2=z2,
+        d_a1=None if d_a1 is None else f(d_a1),
+        d_a2=None if d_a2 is None else f(d_a2),
+        d_f1=None if d_f1 is None else f(d_f1),
+        d_f2=None if d_f2 is None else f(d_f2),
     )
-    concrete = _is_concrete(m_n, alpha_n, beta, b, x1, x2, ha, hf, rho_f, a_w)
+    concrete = _is_concrete(m_n, alpha_n, beta, b, x1, x2, ha, hf, rho_f, a_w, d_a1, d_a2,
+                            d_f1, d_f2)
     if check and concrete:
         _check_inputs(geom)
     if a_w is None:
@@ -733,6 +761,17 @@ def _check_inputs(g: GearPairGeometry) -> None:
         v = float(getattr(g, name))
         if not math.isfinite(v):
             raise ValueError(f"{name}={v!r}: the profile shift coefficient must be finite")
+    for name in ("d_a1", "d_a2", "d_f1", "d_f2"):
+        v = getattr(g, name)
+        if v is not None and not (math.isfinite(float(v)) and float(v) > 0.0):
+            raise ValueError(f"{name}={float(v)!r} m: a given tip/root diameter must be > 0")
+    for k in (1, 2):
+        ra, rf = float(getattr(g, f"ra{k}")), float(getattr(g, f"rf{k}"))
+        if not rf < ra:
+            raise ValueError(
+                f"gear {k}: root diameter d_f{k}={2 * rf!r} m must be smaller than the tip "
+                f"diameter d_a{k}={2 * ra!r} m"
+            )
 
 
 def _check_pair(g: GearPairGeometry) -> None:

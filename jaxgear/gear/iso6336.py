@@ -90,7 +90,12 @@ class IsoMeshStiffness(eqx.Module):
 
 
 def virtual_numbers_of_teeth(geom: GearPairGeometry) -> tuple[RealScalar, RealScalar]:
-    r"""Virtual numbers of teeth used by ISO 6336-1 method B, $z_{n} = z/\cos^3\beta$.
+    r"""Virtual numbers of teeth used by ISO 6336-1 method B, exact form.
+
+    $$z_n = \frac{z}{\cos^2\beta_b\cos\beta}$$
+
+    (ISO 6336-1 §9.3.2; the approximation $z/\cos^3\beta$ overestimates $z_n$ by the factor
+    $\cos^2\beta_b/\cos^2\beta$, about 1 % at $\beta$ = 15°, which raises $c'$ by about 0.16 %).
 
     **Arguments:**
 
@@ -98,8 +103,8 @@ def virtual_numbers_of_teeth(geom: GearPairGeometry) -> tuple[RealScalar, RealSc
 
     **Returns:** `(zn1, zn2)`, -.
     """
-    c3 = jnp.cos(geom.beta) ** 3
-    return geom.z1 / c3, geom.z2 / c3
+    c = jnp.cos(geom.beta_b) ** 2 * jnp.cos(geom.beta)
+    return geom.z1 / c, geom.z2 / c
 
 
 def single_stiffness_theoretical(geom: GearPairGeometry) -> RealScalar:

@@ -330,3 +330,37 @@ def test_direct_construction_checks_tooth_numbers():
     G.GearPairGeometry(**fields, z1=17, z2=42)
     with pytest.raises(ValueError, match=r"z2=0 must be an integer number of teeth >= 1"):
         G.GearPairGeometry(**fields, z1=17, z2=0)
+
+
+def test_tip_and_root_diameters_as_drawn():
+    # the defaults are the basic rack's, exactly; giving those same diameters changes nothing
+    g0 = rig()
+    g1 = rig(d_a1=2 * float(g0.ra1), d_a2=2 * float(g0.ra2), d_f1=2 * float(g0.rf1),
+             d_f2=2 * float(g0.rf2))
+    for name in ("ra1", "ra2", "rf1", "rf2", "g_alpha", "eps_alpha"):
+        assert float(getattr(g1, name)) == float(getattr(g0, name))
+    # a pinion tip shortened by 0.2 m: ε_α by hand from the shortened r_a1
+    m, al = 2 * MM, 20 * DEG
+    r1, r2 = 17 * MM, 42 * MM
+    rb1, rb2 = r1 * math.cos(al), r2 * math.cos(al)
+    ra1, ra2 = r1 + 0.8 * m, r2 + m
+    g_alpha = math.sqrt(ra1**2 - rb1**2) + math.sqrt(ra2**2 - rb2**2) - (r1 + r2) * math.sin(al)
+    gs = rig(d_a1=2 * ra1, d_f2=2 * (r2 - 1.3 * m))
+    np.testing.assert_allclose(float(gs.ra1), ra1, rtol=1e-15)
+    np.testing.assert_allclose(float(gs.rf2), r2 - 1.3 * m, rtol=1e-15)
+    np.testing.assert_allclose(float(gs.eps_alpha), g_alpha / (math.pi * m * math.cos(al)), rtol=1e-12)
+    # differentiable in the given tip diameter: d g_α / d d_a1 = (r_a1 / √(r_a1² − r_b1²)) / 2
+    dg = jax.grad(lambda d: G.path_of_contact(rig(d_a1=d)))(2 * ra1)
+    np.testing.assert_allclose(float(dg), 0.5 * ra1 / math.sqrt(ra1**2 - rb1**2), rtol=1e-10)
+
+
+@pytest.mark.parametrize(
+    "kw,msg",
+    [
+        (dict(d_a1=-1.0), r"d_a1=-1\.0 m: a given tip/root diameter must be > 0"),
+        (dict(d_f2=0.2), r"gear 2: root diameter d_f2=0\.2 m must be smaller than the tip"),
+    ],
+)
+def test_rejects_bad_diameters(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        rig(**kw)

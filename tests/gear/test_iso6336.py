@@ -61,9 +61,10 @@ def test_single_and_mesh_stiffness_spur_by_hand():
 
 
 def test_single_stiffness_with_profile_shift_and_helix_by_hand():
-    # the AGB pair: zn = z/cos³β, C_B for α_n = 25°: 0.975 (1 - 0.02 (20 - 25)) = 1.0725
+    # the AGB pair: zn = z/(cos²β_b cos β), C_B for α_n = 25°: 0.975 (1 - 0.02 (20 - 25)) = 1.0725
     be = 15 * DEG
-    zn1, zn2 = 23 / math.cos(be) ** 3, 57 / math.cos(be) ** 3
+    cbb2 = 1 - (math.sin(be) * math.cos(25 * DEG)) ** 2  # cos²β_b
+    zn1, zn2 = 23 / (cbb2 * math.cos(be)), 57 / (cbb2 * math.cos(be))
     x1, x2 = 0.25, -0.1
     g = G.gear_pair(
         m_n=4.25 * MM, alpha_n=25 * DEG, beta=be, z1=23, z2=57, b=70 * MM, x1=x1, x2=x2
@@ -79,6 +80,41 @@ def test_single_stiffness_with_profile_shift_and_helix_by_hand():
     np.testing.assert_allclose(float(k.c_prime) / N_PER_MM_UM, c_prime, rtol=1e-12)
     eps = float(G.transverse_contact_ratio(g))
     np.testing.assert_allclose(float(k.c_gamma_alpha), float(k.c_prime) * (0.75 * eps + 0.25), rtol=1e-13)
+
+
+# ISO/TR 6336-30:2017 Annex A, example 1 (single helical case-carburized pair): m_n 8 mm,
+# α_n 20°, β 15.8°, z 17/103, b 100 mm, x 0.145/0, a_w 500 mm, basic rack with
+# h_fP = 1.4 m_n (C_B = 0.9), the example's tip diameters d_a 159.66 / 872.35 mm; published
+# results: z_n 18.905 / 114.543, c'_th 17.85584, c' 12.37047, c_γα 17.46485,
+# c_γβ 14.84512 N/(mm·µm).
+TR30 = dict(z_n=(18.905, 114.543), c_th=17.85584, c_prime=12.37047, c_ga=17.46485, c_gb=14.84512)
+
+
+def tr30_example1(**kw):
+    return G.gear_pair(
+        m_n=8 * MM, alpha_n=20 * DEG, beta=15.8 * DEG, z1=17, z2=103, b=100 * MM, x1=0.145,
+        x2=0.0, hf=1.4, rho_f=0.39, a_w=500 * MM, **kw
+    )
+
+
+def test_iso_tr_6336_30_example_1_stiffness():
+    g = tr30_example1(d_a1=159.66 * MM, d_a2=872.35 * MM)
+    zn1, zn2 = (float(v) for v in I.virtual_numbers_of_teeth(g))
+    np.testing.assert_allclose((zn1, zn2), TR30["z_n"], rtol=1e-5)
+    k = I.mesh_stiffness_iso(g)
+    for name, got in (("c_th", k.c_th), ("c_prime", k.c_prime), ("c_ga", k.c_gamma_alpha),
+                      ("c_gb", k.c_gamma_beta)):
+        np.testing.assert_allclose(float(got) / N_PER_MM_UM, TR30[name], rtol=1e-5, err_msg=name)
+    # the approximate z/cos³β would be 0.16 % off in c' — far outside the published digits
+    c3 = math.cos(15.8 * DEG) ** 3
+    q = C[0] + C[1] * c3 / 17 + C[2] * c3 / 103 + C[3] * 0.145 + C[4] * 0.145 * c3 / 17 + C[7] * 0.145**2
+    assert abs(1 / q / TR30["c_th"] - 1) > 1e-3
+    # the published tips are the basic-rack tips d + 2 m_n(1 + x) = 159.658 / 872.349 mm
+    # rounded to 0.01 mm; that rounding alone moves c_γα by 1.3e-4, so the 1e-5 agreement
+    # above needs the given diameters
+    k_rack = I.mesh_stiffness_iso(tr30_example1())
+    err_rack = abs(float(k_rack.c_gamma_alpha) / N_PER_MM_UM / TR30["c_ga"] - 1)
+    assert 5e-5 < err_rack < 3e-4
 
 
 def test_stiffness_scales_with_modulus_and_blank_factor():
