@@ -42,6 +42,10 @@ def _geometry(case: Case):
             hf=gp.dedendum,
             rho_f=gp.root_radius,
             a_w=gp.center_distance if gp.center_distance > 0 else None,
+            d_a1=gp.tip_diameter1 or None,
+            d_a2=gp.tip_diameter2 or None,
+            d_f1=gp.root_diameter1 or None,
+            d_f2=gp.root_diameter2 or None,
         )
     except ValueError as e:
         raise CaseError(f"gear_pair: {e}") from None
@@ -120,6 +124,21 @@ def _build_casing(case: Case, shafts, cache_dir):
     raise CaseError(f"casing: unsupported casing type {type(c).__name__}")
 
 
+def _bore_radii(case: Case, geom) -> tuple[float | None, float | None]:
+    """Gear-body inner radii for the tooth stiffness: the case's bores (0: r_f/2)."""
+    gp = case.gear_pair
+    out = []
+    for k, d in ((1, gp.bore_diameter1), (2, gp.bore_diameter2)):
+        rf = float(geom.rf1 if k == 1 else geom.rf2)
+        if d > 0 and not 0.5 * d < rf:
+            raise CaseError(
+                f"gear_pair.bore_diameter{k}_mm = {d * 1e3:.4g}: the bore must be smaller than "
+                f"the root diameter {2e3 * rf:.4g} mm"
+            )
+        out.append(0.5 * d if d > 0 else None)
+    return out[0], out[1]
+
+
 def _build_mesh(case: Case, geom, shafts):
     from .gear.iso6336 import mesh_stiffness_iso
     from .gear.stiffness import build_mesh_stiffness, fit_error, fit_fourier_stiffness
@@ -131,10 +150,12 @@ def _build_mesh(case: Case, geom, shafts):
         k = float(mesh_stiffness_iso(geom, E=mat.E).k_mean)
         stiff = HarmonicMeshStiffness(k, jnp.zeros(0), jnp.zeros(0))
     else:
+        r_int = _bore_radii(case, geom)
         exact = build_mesh_stiffness(
             geom, E1=mat.E, nu1=mat.nu, E2=mat.E, nu2=mat.nu,
             n_slices=gp.n_slices if float(geom.beta) != 0.0 else 1,
             smoothing=gp.contact_smoothing if gp.contact_smoothing > 0 else None,
+            r_int1=r_int[0], r_int2=r_int[1],
         )
         # the run-time form: a fitted Fourier × Chebyshev series (see FourierMeshStiffness)
         # (fitted over |Δa| ≤ 0.06 m_n: well beyond the static + dynamic offsets of both cases)

@@ -264,6 +264,16 @@ class GearPair:
     root_radius: float = _f(None, "root fillet radius coefficient rho_f*", default=0.38)
     center_distance: float = _f("mm", "operating centre distance (0 = reference)", default=0.0)
     position_angle: float = _f("deg", "position angle gamma of the driven shaft", default=0.0)
+    tip_diameter1: float = _f("mm", "tip diameter d_a1 as drawn (0 = basic rack)", default=0.0)
+    tip_diameter2: float = _f("mm", "tip diameter d_a2 as drawn (0 = basic rack)", default=0.0)
+    root_diameter1: float = _f("mm", "root diameter d_f1 as drawn (0 = basic rack)", default=0.0)
+    root_diameter2: float = _f("mm", "root diameter d_f2 as drawn (0 = basic rack)", default=0.0)
+    bore_diameter1: float = _f(
+        "mm", "gear-body bore for the tooth stiffness (0 = shaft outer diameter at the gear)",
+        default=0.0)
+    bore_diameter2: float = _f(
+        "mm", "gear-body bore for the tooth stiffness (0 = shaft outer diameter at the gear)",
+        default=0.0)
     material: Material = _f(doc="gear material", default_factory=Material)
     backlash: float = _f("um", "nominal normal backlash (full gap)", default=100e-6)
     backlash_smoothing: float = _f("um", "dead-zone smoothing width eps (0 = 5% of half gap)", default=0.0)
@@ -281,7 +291,8 @@ class GearPair:
         _positive(self, "module_n", "pressure_angle_n", "face_width1", "face_width2", "addendum",
                   "dedendum", "root_radius")
         _nonneg(self, "center_distance", "backlash", "backlash_smoothing", "contact_smoothing",
-                "runout1", "runout2", "damping_ratio")
+                "runout1", "runout2", "damping_ratio", "tip_diameter1", "tip_diameter2",
+                "root_diameter1", "root_diameter2", "bore_diameter1", "bore_diameter2")
         _finite(self, "helix_angle", "profile_shift1", "profile_shift2", "position_angle",
                 "te_amplitudes", "te_phases")
         for n in ("teeth1", "teeth2", "n_slices"):
