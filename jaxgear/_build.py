@@ -124,18 +124,36 @@ def _build_casing(case: Case, shafts, cache_dir):
     raise CaseError(f"casing: unsupported casing type {type(c).__name__}")
 
 
-def _bore_radii(case: Case, geom) -> tuple[float | None, float | None]:
-    """Gear-body inner radii for the tooth stiffness: the case's bores (0: r_f/2)."""
+def _shaft_diameter_at_gear(shaft) -> float:
+    """Outer diameter of the shaft segment under the gear-mesh node, m."""
+    z = next(n.z for n in shaft.nodes if n.kind == "gear_mesh")
+    end = 0.0
+    for s in shaft.segments:
+        end += s.length
+        if z < end:
+            return s.d_outer
+    return shaft.segments[-1].d_outer
+
+
+def _bore_radii(case: Case, geom) -> tuple[float, float]:
+    """Gear-body inner radii for the tooth stiffness: the case's bores, by default the shaft's
+    outer diameter at the gear (the gear body ends where the shaft begins)."""
     gp = case.gear_pair
     out = []
-    for k, d in ((1, gp.bore_diameter1), (2, gp.bore_diameter2)):
+    for k, d, shaft in ((1, gp.bore_diameter1, case.driving_shaft),
+                        (2, gp.bore_diameter2, case.driven_shaft)):
         rf = float(geom.rf1 if k == 1 else geom.rf2)
-        if d > 0 and not 0.5 * d < rf:
+        given = d > 0
+        d = d if given else _shaft_diameter_at_gear(shaft)
+        if not 0.5 * d < rf:
+            what = f"bore_diameter{k}_mm = {d * 1e3:.4g}" if given else (
+                f"bore_diameter{k}_mm = 0 (the {shaft.name} shaft's outer diameter at the gear, "
+                f"{d * 1e3:.4g} mm)")
             raise CaseError(
-                f"gear_pair.bore_diameter{k}_mm = {d * 1e3:.4g}: the bore must be smaller than "
-                f"the root diameter {2e3 * rf:.4g} mm"
+                f"gear_pair.{what}: the bore must be smaller than the root diameter "
+                f"{2e3 * rf:.4g} mm"
             )
-        out.append(0.5 * d if d > 0 else None)
+        out.append(0.5 * d)
     return out[0], out[1]
 
 
