@@ -1,4 +1,72 @@
+"""Test-session set-up: float64, strict rank and dtype promotion, a temporary JAXGEAR_CACHE,
+and session-scoped coarse models of the two built-in cases (shared by all test files).
+
+Tiers: the default run (`python -m pytest -n 2`, the README's command) deselects the tests
+marked `slow` (full-size cases, long integrations, the heavy notebook); run them with
+`python -m pytest -n 2 -m slow`, or everything with `-m "slow or not slow"`.
+"""
+
+import dataclasses
+import os
+import shutil
+import tempfile
+
 import jax
+import pytest
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
+jax.config.update("jax_numpy_dtype_promotion", "strict")
+
+# One temporary casing cache for the whole session, shared by the xdist workers (they inherit
+# the controller's environment; the cache writes are atomic). Tests never write to ~/.cache.
+_OWNER = "JAXGEAR_TEST_CACHE_OWNER"
+if "PYTEST_XDIST_WORKER" not in os.environ and _OWNER not in os.environ:
+    os.environ["JAXGEAR_CACHE"] = tempfile.mkdtemp(prefix="jaxgear-test-cache-")
+    os.environ[_OWNER] = str(os.getpid())
+
+
+def pytest_unconfigure(config):
+    if os.environ.get(_OWNER) == str(os.getpid()) and "PYTEST_XDIST_WORKER" not in os.environ:
+        shutil.rmtree(os.environ.get("JAXGEAR_CACHE", ""), ignore_errors=True)
+
+
+#: Casing mesh size of the coarse models, m (the built-in cases use 20 / 15 mm).
+COARSE_MESH = 0.04
+
+
+def coarse(case, mesh_size=COARSE_MESH):
+    """`case` with its box casing meshed at `mesh_size` (m)."""
+    return dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=mesh_size))
+
+
+@pytest.fixture(scope="session")
+def agb_coarse_case():
+    """The AGB case with a 40 mm casing mesh (102 condensed DOF instead of the full case's)."""
+    import jaxgear as jg
+
+    return coarse(jg.cases.agb())
+
+
+@pytest.fixture(scope="session")
+def agb_coarse(agb_coarse_case):
+    """`(case, model)`: the built coarse AGB gearbox, built once per test process."""
+    import jaxgear as jg
+
+    return agb_coarse_case, jg.build(agb_coarse_case)
+
+
+@pytest.fixture(scope="session")
+def rig_coarse_case():
+    """The centrifuge rig with a 40 mm casing mesh."""
+    import jaxgear as jg
+
+    return coarse(jg.cases.centrifuge_rig())
+
+
+@pytest.fixture(scope="session")
+def rig_coarse(rig_coarse_case):
+    """`(case, model)`: the built coarse centrifuge-rig gearbox, built once per test process."""
+    import jaxgear as jg
+
+    return rig_coarse_case, jg.build(rig_coarse_case)

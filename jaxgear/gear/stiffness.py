@@ -307,7 +307,7 @@ def _spline_eval(coef: Array, x0: Array, dx: Array, x: Array) -> Array:
     n = coef.shape[0]
     xc = jnp.clip(x, x0, x0 + n * dx)
     i = jnp.clip(jnp.floor((xc - x0) / dx).astype(int), 0, n - 1)
-    t = xc - (x0 + i * dx)
+    t = xc - (x0 + i.astype(xc.dtype) * dx)
     c = coef[i]
     return ((c[..., 0] * t + c[..., 1]) * t + c[..., 2]) * t + c[..., 3]
 
@@ -502,7 +502,7 @@ class SlicedMeshStiffness(eqx.Module):
 
 @eqx.filter_jit
 def _mean(stiff: SlicedMeshStiffness, da: Array, n_phase: int) -> Array:
-    phases = jnp.arange(n_phase) / n_phase
+    phases = jnp.arange(n_phase, dtype=float) / n_phase
     return jnp.mean(jax.vmap(lambda p: stiff(p, da))(phases))
 
 
@@ -667,7 +667,7 @@ def stiffness_fourier(
 
 @eqx.filter_jit
 def _fourier(stiff, da, n_harmonics, n_phase):
-    phases = jnp.arange(n_phase) / n_phase
+    phases = jnp.arange(n_phase, dtype=float) / n_phase
     k = jax.vmap(lambda p: stiff(p, da))(phases)
     spec = jnp.fft.rfft(k) / n_phase
     return jnp.real(spec[0]), 2.0 * jnp.abs(spec[1 : n_harmonics + 1])
@@ -756,7 +756,7 @@ def fit_fourier_stiffness(
                          f"n_cheb={n_cheb!r}, n_phase={n_phase!r}")
     H_max = n_phase // 4
     nodes = np.cos(np.pi * (np.arange(n_cheb) + 0.5) / n_cheb)  # Chebyshev points in [-1, 1]
-    phases = jnp.arange(n_phase) / n_phase
+    phases = jnp.arange(n_phase, dtype=float) / n_phase
     grid = jax.jit(jax.vmap(jax.vmap(lambda p, d: exact(p, d), (0, None)), (None, 0)))(
         phases, jnp.asarray(nodes * da_max)
     )  # (n_cheb, n_phase)

@@ -74,7 +74,7 @@ def test_double_contact_fraction_is_eps_alpha_minus_one(da):
     geom = rig_geom()
     n = 4000
     stiff = build_mesh_stiffness(geom, **STEEL, smoothing=1e-5 * float(geom.p_bt))
-    phases = (jnp.arange(n) + 0.5) / n
+    phases = (jnp.arange(n, dtype=float) + 0.5) / n
     k = np.asarray(k_of_phase(stiff)(phases, da))
     dk = np.diff(np.concatenate([k, k[:1]]))
     i_up, i_down = int(np.argmax(dk)), int(np.argmin(dk))
@@ -153,7 +153,7 @@ def test_smoothing_converges_to_the_exact_piecewise_stiffness():
     geom = rig_geom()
     p_bt = float(geom.p_bt)
     n = 16384
-    phases = (jnp.arange(n) + 0.5) / n
+    phases = (jnp.arange(n, dtype=float) + 0.5) / n
     levels = [0.008, 0.004, 0.002]
     s_A, s_E, _ = (float(v) for v in contact_points(geom))
     # one build and one compilation: the gate width is a leaf (the table and the contact
@@ -275,7 +275,7 @@ def test_fourier_amplitudes(rig):
     np.testing.assert_allclose(float(mean), float(rig.mean(0.0, n_phase=256)), rtol=1e-13)
     # direct quadrature with another sample count must give the same amplitudes
     n = 1000
-    ph = (jnp.arange(n) + 0.5) / n
+    ph = (jnp.arange(n, dtype=float) + 0.5) / n
     k = np.asarray(k_of_phase(rig)(ph, 0.0))
     for h in range(1, 4):
         c = np.mean(k * np.exp(-2j * np.pi * h * np.asarray(ph)))
