@@ -1,13 +1,13 @@
-"""Reference study, part 2: the centrifuge test rig at 0, 10, 20 and 30 g (MODEL.md §8B).
+"""Reference study, part 2: the centrifuge test rig at 0, 10, 20 and 30 g (docs/reference-cases.md).
 
 The rig gearbox sits on a 7.8 m centrifuge arm turning at 0, 33.8, 47.9 and 58.6 r/min
 (`jaxgear.RotatingBase`; Ω²R ≈ 0, 10, 20, 30 g along body +x, plus Coriolis, centripetal
-gradient and gyroscopic terms, MODEL.md §5). All four cases run in one vmapped `jaxgear.sweep`.
+gradient and gyroscopic terms, docs/maneuvers.md). All four cases run in one vmapped `jaxgear.sweep`.
 The output is what the rig's accelerometer measures: the x acceleration of the casing
 measurement node (input-end bearing housing), sampled at 10 240 Hz. Written to
 `experiments/out/centrifuge_validation/`:
 
-- `summary.csv`, `results.nc` — the DESIGN.md summary metrics and the full sweep Dataset
+- `summary.csv`, `results.nc` — the summary metrics (docs/outputs.md) and the full sweep Dataset
   (its `overload_g` coordinate is the centrifugal acceleration Ω²R in g);
 - `lines.csv` — amplitudes of the leading spectral lines (mesh harmonics k·f_m and the largest
   labelled peaks) at each g;
@@ -48,7 +48,7 @@ from jaxgear import io as jio
 from jaxgear.metrics import label_frequency
 
 OUT = pathlib.Path(__file__).resolve().parent / "out" / "centrifuge_validation"
-ARM_RADIUS = 7.8  # m (MODEL.md §5, §8B)
+ARM_RADIUS = 7.8  # m (docs/maneuvers.md, docs/reference-cases.md)
 SPEEDS_RPM = (0.0, 33.8, 47.9, 58.6)  # 0, ≈10, ≈20, ≈30 g
 F_MAX = 5000.0  # Hz, upper end of the spectra (Nyquist of 10 240 Hz is 5 120 Hz)
 

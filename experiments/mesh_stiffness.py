@@ -1,4 +1,4 @@
-"""Time-varying mesh stiffness of the two reference pairs (MODEL.md §3.4, §8).
+"""Time-varying mesh stiffness of the two reference pairs (docs/gear-mesh.md, docs/reference-cases.md).
 
 Plots k_m over two mesh periods for the accessory-gearbox helical pair at
 Δa = −50, 0, +50 µm and for the spur rig pair, writes the figure to experiments/out/, and

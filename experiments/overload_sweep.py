@@ -1,14 +1,14 @@
 """Reference study, part 1: the accessory-gearbox stage under overload level flight.
 
-Sweeps the level-flight overload a_e = −50 g … +50 g along body x in 10 g steps (MODEL.md §5,
+Sweeps the level-flight overload a_e = −50 g … +50 g along body x in 10 g steps (docs/maneuvers.md,
 maneuver 1; §8A) with one vmapped, once-compiled `jaxgear.sweep`, and writes to
 `experiments/out/overload_sweep/`:
 
-- `summary.csv` — one row per overload, the DESIGN.md metric names (SI units);
+- `summary.csv` — one row per overload, the summary metric names of docs/outputs.md (SI units);
 - `results.nc` — the sweep as an xarray Dataset (time histories, spectra, summaries);
-- `extras.csv` — MODEL.md §7 quantities that are not summary metrics (bearing-load RMS,
+- `extras.csv` — docs/outputs.md quantities that are not summary metrics (bearing-load RMS,
   tangential mesh-force peak-to-peak, STE/backlash spectral lines) and the force-balance check;
-- PNG figures of every quantity of MODEL.md §7 (`displacement`, `center_distance`,
+- PNG figures of every quantity of docs/outputs.md (`displacement`, `center_distance`,
   `mesh_stiffness`, `transmission_error`, `backlash`, `bearing_loads`, `mesh_force`,
   `contact_stress`, `casing_acceleration`).
 
@@ -231,7 +231,7 @@ def shaft_mass(case) -> float:
 
 
 def _extras(sw, model, case) -> dict[str, np.ndarray]:
-    """MODEL.md §7 quantities beyond the summary metrics, and the bearing force balance."""
+    """docs/outputs.md quantities beyond the summary metrics, and the bearing force balance."""
     R = jax.tree_util.tree_map(np.asarray, sw.responses)
     og = np.asarray(sw.overload_g)
     F = R.bearing_loads  # (n, T, 4, 6)
@@ -257,7 +257,7 @@ def _extras(sw, model, case) -> dict[str, np.ndarray]:
         "ste_fm_amp": line(a_ste, model.f_mesh),
         "backlash_fs1_amp": line(a_b, model.f_shaft1),
         # Σ of the four bearings' mean loads vs the shafts' d'Alembert load −m (a_e, g):
-        # the mesh force is internal to the two shafts (DESIGN.md, bearing.py sign convention)
+        # the mesh force is internal to the two shafts (sign convention of docs/conventions.md)
         "bearing_sum_x": sum_x,
         "bearing_sum_y": sum_y,
         "inertia_x": -m * og * jg.G0,

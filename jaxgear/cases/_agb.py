@@ -1,4 +1,4 @@
-"""Case A: the accessory-gearbox stage of the reference study (MODEL.md §8A).
+"""Case A: the accessory-gearbox stage of the reference study (docs/reference-cases.md).
 
 Given by the study: the helical pair (m_n 4.25 mm, α_n 25°, z 23/57, β 15°, b 70 mm, x 0),
 gear-shaft masses 5.6 kg (driving) and 28.7 kg (driven), 1500 r/min and 300 kW input, four
@@ -59,9 +59,9 @@ def _segments_mass(segments, rho):
 
 
 def agb() -> Case:
-    """The accessory-gearbox stage (MODEL.md §8A) with documented plausible choices."""
+    """The accessory-gearbox stage (docs/reference-cases.md) with documented plausible choices."""
     rho = STEEL.rho
-    # Pitch radii from ISO 21771 (MODEL.md §3.1): r1 = 50.599 mm, r2 = 125.398 mm.
+    # Pitch radii from ISO 21771 (docs/gear-mesh.md): r1 = 50.599 mm, r2 = 125.398 mm.
     r1 = 23 * 4.25 * MM / math.cos(math.radians(15.0)) / 2.0
     r2 = 57 * 4.25 * MM / math.cos(math.radians(15.0)) / 2.0
 
@@ -150,8 +150,8 @@ def agb() -> Case:
         n_slices=24,
     )
 
-    # Bearings: rolling-element bearings of order 5e8 N/m radially (MODEL.md §8A gives
-    # 1e8–1e9), axial 2e8 N/m, tilting 5e4 N·m/rad (deep-groove ball bearings), θz free.
+    # Bearings: rolling-element bearings of order 5e8 N/m radially (docs/reference-cases.md
+    # gives 1e8–1e9), axial 2e8 N/m, tilting 5e4 N·m/rad (deep-groove ball bearings), θz free.
     # Damping 2e3 N·s/m radial (order of rolling-bearing damping with oil film).
     def brg(name, shaft, node, k_r=5e8):
         return Bearing(name, shaft, node, name, k_radial=k_r, k_axial=2e8, k_tilt=5e4,

@@ -1,4 +1,4 @@
-"""Case B: the centrifuge test rig of the reference study (MODEL.md §8B).
+"""Case B: the centrifuge test rig of the reference study (docs/reference-cases.md).
 
 Given by the study: a spur pair m 2 mm, α 20°, z 17/42, face widths 12 / 10 mm, input
 1500 r/min, load torque 1.85 N·m (at the driven shaft), on a 7.8 m centrifuge arm at
@@ -29,7 +29,7 @@ MM = 1e-3
 STEEL = Material("steel 42CrMo4 (test gears)", 206e9, 0.3, 7850.0)
 HOUSING = Material("steel S355 (welded rig housing)", 206e9, 0.3, 7850.0)
 
-LOAD_TORQUE = 1.85  # N·m at the driven shaft (MODEL.md §8B)
+LOAD_TORQUE = 1.85  # N·m at the driven shaft (docs/reference-cases.md)
 SPEED_RPM = 1500.0
 Z1, Z2 = 17, 42
 
@@ -41,7 +41,7 @@ def _disk(name, z, r_out, r_in, width, rho=7850.0):
 
 
 def centrifuge_rig() -> Case:
-    """The centrifuge test rig (MODEL.md §8B) with documented plausible choices."""
+    """The centrifuge test rig (docs/reference-cases.md) with documented plausible choices."""
     # Solid 20 mm shafts, 140 mm long; gear bodies as steel disks from the 10 mm shaft radius
     # to the pitch radius (17 mm and 42 mm), their own face widths.
     driving = Shaft(
