@@ -136,12 +136,11 @@ def agb() -> Case:
         # is taken as half the pinion's f_fα (peak-to-peak f_fα), the 2 f_m one a third of that.
         te_amplitudes=(3.68e-6, 1.23e-6),
         te_phases=(0.0, 0.0),
-        # Once-per-rev runout: eccentricity F_r/2 times sin α_wt cos β_b = 0.4226 (its share
-        # along the line of centres): 8.34 µm × 0.4226 and 11.23 µm × 0.4226. Note: the field
-        # is the TE amplitude on the flank normal, for which a rotating eccentricity E gives
-        # E cos β_b; these values are ~2.3× smaller than that reading (left as chosen).
-        runout1=3.52e-6,
-        runout2=4.75e-6,
+        # Once-per-rev runout: the field is the TE amplitude on the flank normal, e = E cos β_b
+        # for a centre eccentricity E = F_r/2 (F_r is the total indicator reading of the radial
+        # runout): 8.34 µm × cos 13.566° = 8.11 µm and 11.23 µm × 0.9721 = 10.92 µm.
+        runout1=8.11e-6,
+        runout2=10.92e-6,
         damping_ratio=0.05,  # 0.03–0.1 is the range used in gear-dynamics literature
         # Tooth entry/exit smoothing 0.6 mm along the LoA (≈ 5 % of p_bt = 12.45 mm): the
         # width over which a real pair takes up load (tip relief, elastic approach); with 24

@@ -94,10 +94,10 @@ def centrifuge_rig() -> Case:
         # TE f_m amplitude half the pinion's f_fα, the 2 f_m one a third of that (as case A).
         te_amplitudes=(3.56e-6, 1.19e-6),
         te_phases=(0.0, 0.0),
-        # runout: eccentricity F_r/2 × sin α_w = 0.342 (its share along the line of centres;
-        # the TE reading of the field would be E itself, ~2.9× larger — left as chosen)
-        runout1=2.88e-6,
-        runout2=3.69e-6,
+        # runout: the TE amplitude on the flank normal, e = E cos β_b with the eccentricity
+        # E = F_r/2; spur (cos β_b = 1): 16.8/2 = 8.40 µm and 21.6/2 = 10.80 µm
+        runout1=8.40e-6,
+        runout2=10.80e-6,
         damping_ratio=0.05,
         contact_smoothing=0.3e-3,  # ≈ 5 % of p_bt = 5.90 mm, as for the AGB pair
         n_slices=1,  # spur: every slice would be identical
