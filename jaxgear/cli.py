@@ -15,11 +15,13 @@ naming the file, the field and the problem; `--debug` shows the traceback instea
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import pathlib
 import sys
 import time
+import warnings
 
 __all__ = ["main", "parse_overloads"]
 
@@ -388,6 +390,32 @@ def _cmd_cases(args) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _warnings_once():
+    """Print each distinct jaxgear warning once, as one line `jaxgear: warning: ...`.
+
+    Other warnings go to the previous handler unchanged. (Imports jaxgear.metrics, hence JAX:
+    only for the commands that compute.)
+    """
+    from .metrics import JaxgearWarning
+
+    seen: set[str] = set()
+    with warnings.catch_warnings():
+        previous = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if not issubclass(category, JaxgearWarning):
+                return previous(message, category, filename, lineno, file, line)
+            text = " ".join(str(message).split())
+            if text not in seen:
+                seen.add(text)
+                print(f"jaxgear: warning: {text}", file=sys.stderr, flush=True)
+
+        warnings.showwarning = show
+        warnings.filterwarnings("always", category=JaxgearWarning)  # each is seen by `show`
+        yield
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `jaxgear` console script; returns (and exits with) the exit code."""
     argv = _fix_negative_values(list(sys.argv[1:] if argv is None else argv))
@@ -401,7 +429,8 @@ def main(argv: list[str] | None = None) -> int:
     matplotlib.use("Agg")
     cmd = {"run": _cmd_run, "sweep": _cmd_sweep, "cases": _cmd_cases}[args.command]
     try:
-        return cmd(args)
+        with _warnings_once():
+            return cmd(args)
     except CLIError as e:
         if args.debug:
             raise

@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from .metrics import amplitude_spectrum, sample_rate_of
+
 __all__ = [
     "MESH_UNITS",
     "summary_units",
@@ -151,16 +153,6 @@ def _histories(res, batched: bool) -> dict[str, tuple[tuple[str, ...], np.ndarra
     return out
 
 
-def _spectrum(data: np.ndarray, time_axis: int, sample_rate: float) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided amplitude spectrum along `time_axis` (same convention as metrics.amplitude_spectrum)."""
-    x = np.moveaxis(data, time_axis, -1)
-    n = x.shape[-1]
-    X = np.fft.rfft(x - x.mean(axis=-1, keepdims=True), axis=-1)
-    amp = np.abs(X) * 2.0 / n
-    amp[..., 0] = np.abs(X[..., 0]) / n
-    return np.fft.rfftfreq(n, 1.0 / sample_rate), np.moveaxis(amp, -1, time_axis)
-
-
 def _case_attrs(case) -> dict[str, Any]:
     if case is None:
         return {}
@@ -197,16 +189,14 @@ def _dataset(res, summary: Mapping | None, overload_g, batched: bool, case, titl
         ts = _np(res.ts)
         ts1 = ts[0] if batched else ts
         hist = _histories(res, batched)
-        # the rate from the whole sample span, rounded to µHz against sampling round-off
-        n_t = ts1.shape[0]
-        sample_rate = round((n_t - 1) / float(ts1[-1] - ts1[0]), 6) if n_t > 1 else 1.0
+        sample_rate = sample_rate_of(ts1) if ts1.shape[0] > 1 else 1.0
         freq = None
         for name, (dims, arr, units) in hist.items():
             data_vars[name] = _var(dims, arr, units, name)
             if name == "bearing_load_angle":
                 continue
             t_ax = dims.index("time")
-            freq, amp = _spectrum(arr, t_ax, sample_rate)
+            freq, amp = amplitude_spectrum(arr, sample_rate, axis=t_ax)
             sdims = tuple("frequency" if d == "time" else d for d in dims)
             data_vars[f"{name}_spectrum"] = (sdims, amp, {
                 "units": units,

@@ -1,6 +1,7 @@
-r"""Reductions of a :class:`jaxgear.Response` to the numbers engineers report (MODEL.md §7).
+r"""Reductions of a :class:`jaxgear.Response` to the numbers engineers report (docs/outputs.md).
 
-All functions are pure JAX (differentiable, vmappable). Time windows are whole numbers of mesh
+The reductions are pure JAX (differentiable, vmappable); the peak picker works on NumPy
+arrays outside jit. Time windows are whole numbers of mesh
 periods (`jaxgear.solve.sample_times`), so single-frequency amplitudes are taken by projecting
 the signal on $e^{-i2πft}$ at exactly that frequency, which is leakage-free for whole periods:
 
@@ -12,7 +13,12 @@ appears as a line of height A.
 
 from __future__ import annotations
 
+import math
+import warnings
+from typing import NamedTuple
+
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from .bearing import bearing_load_components
@@ -25,16 +31,28 @@ __all__ = [
     "peak_to_peak",
     "amplitude_at",
     "amplitude_spectrum",
+    "sample_rate_of",
     "label_frequency",
+    "alias_frequency",
+    "spectral_peaks",
+    "SpectralPeak",
+    "check_sample_rate",
+    "JaxgearWarning",
+    "SampleRateWarning",
+    "LABELLED_HARMONICS",
 ]
 
 
 def mean(x: Float[Array, " T"]) -> Float[Array, ""]:
+    r"""Time mean $\bar x$ of the samples."""
     return jnp.mean(x)
 
 
 def rms(x: Float[Array, " T"], *, about_mean: bool = False) -> Float[Array, ""]:
-    """Root mean square (of the fluctuation about the mean if `about_mean`)."""
+    r"""Plain root mean square $\sqrt{\overline{x^2}}$ (`about_mean=True`: :func:`std`).
+
+    The 1e-300 under the root keeps the gradient finite at x = 0.
+    """
     if about_mean:
         x = x - jnp.mean(x)
     return jnp.sqrt(jnp.mean(x**2) + 1e-300)
@@ -53,33 +71,115 @@ def amplitude_at(x: Float[Array, " T"], ts: Float[Array, " T"], f: float) -> Flo
     return 2.0 * jnp.sqrt(re**2 + im**2 + 1e-300)
 
 
-def amplitude_spectrum(
-    x: Float[Array, " T"], sample_rate: float
-) -> tuple[Float[Array, " F"], Float[Array, " F"]]:
-    """One-sided amplitude spectrum of `x` (mean removed), `(frequencies Hz, amplitudes)`."""
+def sample_rate_of(ts) -> float:
+    """The sampling rate (Hz) of the uniformly spaced times `ts` (s), from the whole span.
+
+    Rounded to µHz so that the round-off of the sample times does not show in frequency axes.
+    """
+    ts = np.asarray(ts, dtype=float)
+    n = ts.shape[-1]
+    if n < 2:
+        raise ValueError(f"sample_rate_of: need at least 2 sample times, got {n}")
+    return round((n - 1) / float(ts[..., -1].max() - ts[..., 0].max()), 6)
+
+
+def amplitude_spectrum(x, sample_rate: float, *, axis: int = -1):
+    r"""One-sided amplitude spectrum of `x` along `axis` (mean removed): `(frequencies, amplitudes)`.
+
+    $A_0 = |X_0|/N$ and $A_k = 2|X_k|/N$ for $k ≥ 1$ with $X = \mathrm{rfft}(x - \bar x)$, so a
+    sinusoid of amplitude A that fits a whole number of times into the window is a line of
+    height A. This is the one spectrum of jaxgear: the results files, the figures and the CLI
+    all use it. NumPy in gives NumPy out (float64 whatever the JAX precision setting), a JAX
+    array gives JAX arrays (jit-able and differentiable).
+
+    **Arguments:**
+
+    - `x`: signal, any shape, time along `axis`.
+    - `sample_rate`: Hz.
+    - `axis`: the time axis.
+
+    **Returns:** frequencies (Hz, shape `(N//2 + 1,)`) and amplitudes (units of `x`, the shape
+    of `x` with `N//2 + 1` along `axis`).
+    """
+    xp = np if isinstance(x, np.ndarray) else jnp
+    x = xp.moveaxis(xp.asarray(x), axis, -1)
     n = x.shape[-1]
-    X = jnp.fft.rfft(x - jnp.mean(x, axis=-1, keepdims=True), axis=-1)
-    amp = jnp.abs(X) * 2.0 / n
-    amp = amp.at[..., 0].set(jnp.abs(X[..., 0]) / n)
-    f = jnp.fft.rfftfreq(n, 1.0 / sample_rate)
-    return f, amp
+    X = xp.fft.rfft(x - xp.mean(x, axis=-1, keepdims=True), axis=-1)
+    amp = xp.abs(X) * (2.0 / n)
+    amp = xp.concatenate([xp.abs(X[..., :1]) / n, amp[..., 1:]], axis=-1)
+    f = np.fft.rfftfreq(n, 1.0 / sample_rate)
+    return (f if xp is np else jnp.asarray(f)), xp.moveaxis(amp, -1, axis)
 
 
-def label_frequency(f: float, f_mesh: float, f_shaft1: float, f_shaft2: float, tol: float = 0.1) -> str:
+#: mesh harmonics that the figures show and label by default (k f_m, k = 1..3: the stiffness
+#: amplitudes of the summary go up to 3 f_m)
+LABELLED_HARMONICS = 3
+
+#: highest mesh harmonic whose alias image the peak picker looks for
+ALIAS_HARMONICS = 10
+
+
+class JaxgearWarning(UserWarning):
+    """Base class of the warnings jaxgear issues."""
+
+
+class SampleRateWarning(JaxgearWarning):
+    """The sampling rate cannot represent a mesh harmonic that the spectra label."""
+
+
+def check_sample_rate(sample_rate: float, f_mesh: float,
+                      n_harmonics: int = LABELLED_HARMONICS) -> bool:
+    """Warn (:class:`SampleRateWarning`, one line) if `n_harmonics` f_m lies at or above Nyquist.
+
+    **Arguments:**
+
+    - `sample_rate`: Hz; `f_mesh`: mesh frequency, Hz.
+    - `n_harmonics`: the highest mesh harmonic that must be resolved.
+
+    **Returns:** True if the rate is high enough, False (after warning) if not.
+    """
+    f_top = n_harmonics * f_mesh
+    if 0.5 * sample_rate > f_top:
+        return True
+    warnings.warn(
+        f"sample rate {sample_rate:g} Hz is too low for the spectra: its Nyquist frequency "
+        f"{0.5 * sample_rate:g} Hz is not above {n_harmonics} f_m = {f_top:g} Hz, so lines at "
+        f"and above it fold onto lower frequencies; set settings.sample_rate_Hz (--sample-rate) "
+        f"above {2 * f_top:g} Hz", SampleRateWarning, stacklevel=2)
+    return False
+
+
+def alias_frequency(f: float, sample_rate: float) -> float:
+    """Where a sinusoid of frequency `f` (Hz) appears in a spectrum sampled at `sample_rate`."""
+    r = math.fmod(f, sample_rate)
+    return min(r, sample_rate - r)
+
+
+def label_frequency(f: float, f_mesh: float, f_shaft1: float, f_shaft2: float, tol: float = 0.1,
+                    *, resolution: float = 0.0, max_harmonic: int = 10) -> str:
     """Label `f` as a combination `k f_m ± j f_s1 ± l f_s2` (small integers), or '' if none.
 
-    Tries k = 0..10 mesh harmonics with up to ±3 sidebands of either shaft frequency; the label
-    with the smallest mismatch below `tol` × the smaller shaft frequency wins. The default 0.1
-    accepts a spectral line that sits within a frequency bin of its nominal value for windows
-    longer than ~10 shaft revolutions.
+    Tries k = 0..`max_harmonic` mesh harmonics with up to ±3 sidebands of either shaft frequency;
+    the label with the smallest mismatch wins if the mismatch is below `tol` × the smaller shaft
+    frequency or half the frequency `resolution`, whichever is larger.
+
+    With a `resolution` (Hz, the bin width 1/T of the spectrum the line comes from), sidebands
+    the spectrum cannot resolve are not used: a shaft frequency below the resolution, or a
+    sideband offset `|j f_s1 + l f_s2|` from its carrier below it, never appears in a label.
     """
-    best, best_err = "", tol * min(f_shaft1, f_shaft2)
-    for k in range(0, 11):
+    usable = [fs if fs >= resolution else 0.0 for fs in (f_shaft1, f_shaft2)]
+    best, best_err = "", max(tol * min(f_shaft1, f_shaft2), 0.5 * resolution)
+    for k in range(0, max_harmonic + 1):
         for j in range(-3, 4):
             for lsb in range(-3, 4):
                 if k == 0 and (j < 0 or lsb < 0 or (j == 0 and lsb == 0)):
                     continue
-                fc = k * f_mesh + j * f_shaft1 + lsb * f_shaft2
+                if (j and not usable[0]) or (lsb and not usable[1]):
+                    continue
+                offset = j * f_shaft1 + lsb * f_shaft2
+                if (j or lsb) and abs(offset) < max(resolution, 1e-12):
+                    continue
+                fc = k * f_mesh + offset
                 err = abs(f - fc)
                 if err < best_err:
                     parts = []
@@ -93,6 +193,91 @@ def label_frequency(f: float, f_mesh: float, f_shaft1: float, f_shaft2: float, t
                     lab = "".join(parts).lstrip("+")
                     best, best_err = lab, err
     return best
+
+
+class SpectralPeak(NamedTuple):
+    """A line picked from an amplitude spectrum.
+
+    - `index`: bin index; `frequency`: Hz; `amplitude`: units of the signal.
+    - `label`: `"fm"`, `"2fm-fs1"`, ... (:func:`label_frequency`), `"alias of 5fm"` for the
+      fold-over image of a mesh harmonic above Nyquist, or '' if unexplained.
+    - `aliased`: True for an alias image (never a physical line).
+    """
+
+    index: int
+    frequency: float
+    amplitude: float
+    label: str
+    aliased: bool
+
+
+def spectral_peaks(
+    f,
+    amp,
+    *,
+    sample_rate: float,
+    f_mesh: float,
+    f_shaft1: float,
+    f_shaft2: float,
+    n_peaks: int = 4,
+    f_max: float | None = None,
+    rel_height: float = 1e-3,
+    max_harmonic: int = 10,
+) -> list[SpectralPeak]:
+    """The `n_peaks` largest lines of a one-sided amplitude spectrum, labelled (NumPy, not jit).
+
+    Local maxima are found with `scipy.signal.find_peaks` (DC excluded) below `f_max` (default:
+    Nyquist), largest first, down to `rel_height` × the largest. Each is labelled by
+    :func:`label_frequency` with the spectrum's bin width as resolution (so unresolved sidebands
+    get no label). A line within half a bin of the alias image of a mesh harmonic above Nyquist
+    (k f_m, k ≤ :data:`ALIAS_HARMONICS`) is marked `aliased` and labelled "alias of k fm",
+    never as a physical combination.
+
+    **Arguments:**
+
+    - `f`, `amp`: the spectrum (:func:`amplitude_spectrum`), shapes `(F,)`.
+    - `sample_rate`: Hz, of the signal the spectrum came from.
+    - `f_mesh`, `f_shaft1`, `f_shaft2`: Hz, for the labels.
+    - `n_peaks`: at most this many lines.
+    - `f_max`: upper end of the band searched, Hz.
+    - `rel_height`: smallest line kept, relative to the largest in the band.
+    - `max_harmonic`: highest mesh harmonic used in labels.
+
+    **Returns:** a list of :class:`SpectralPeak`, largest first.
+    """
+    from scipy.signal import find_peaks
+
+    f = np.asarray(f, dtype=float)
+    amp = np.asarray(amp, dtype=float)
+    if f.shape != amp.shape or f.ndim != 1:
+        raise ValueError(f"spectral_peaks: f and amp must be 1-D of one shape, got {f.shape} "
+                         f"and {amp.shape}")
+    if f.shape[0] < 3:
+        return []
+    df = float(f[1] - f[0])
+    nyq = 0.5 * sample_rate
+    top = nyq if f_max is None else min(f_max, nyq)
+    # pad with zeros so that lines in the first and last bins count as maxima too
+    idx, _ = find_peaks(np.concatenate([[0.0], amp[1:], [0.0]]))
+    idx = idx[(idx >= 1) & (f[np.minimum(idx, len(f) - 1)] <= top + 1e-9) & (idx < len(f))]
+    idx = idx[amp[idx] > 0.0]
+    if idx.size == 0:
+        return []
+    idx = idx[np.argsort(-amp[idx], kind="stable")]
+    keep = idx[amp[idx] >= rel_height * amp[idx[0]]][:n_peaks]
+    images = [(k, alias_frequency(k * f_mesh, sample_rate))
+              for k in range(1, ALIAS_HARMONICS + 1) if k * f_mesh >= nyq]
+    out = []
+    for i in keep:
+        fi = float(f[i])
+        alias = [k for k, fa in images if abs(fi - fa) <= 0.5 * df]
+        if alias:
+            lab = f"alias of {alias[0] if alias[0] > 1 else ''}fm"
+        else:
+            lab = label_frequency(fi, f_mesh, f_shaft1, f_shaft2, resolution=df,
+                                  max_harmonic=max_harmonic)
+        out.append(SpectralPeak(int(i), fi, float(amp[i]), lab, bool(alias)))
+    return out
 
 
 SUMMARY_NAMES: tuple[str, ...] = tuple(

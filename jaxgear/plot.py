@@ -19,7 +19,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .metrics import label_frequency
+from .metrics import (
+    LABELLED_HARMONICS,
+    amplitude_spectrum,
+    check_sample_rate,
+    sample_rate_of,
+    spectral_peaks,
+)
 from .units import G0
 
 __all__ = [
@@ -140,43 +146,48 @@ def plot_time_history(res, quantity: str, ax=None, *, case_index: int | None = N
     return ax
 
 
-def _peaks(f: np.ndarray, amp: np.ndarray, n: int) -> list[int]:
-    """Indices of the `n` largest local maxima (DC excluded)."""
-    idx = [i for i in range(1, len(amp))
-           if amp[i] >= amp[i - 1] and (i + 1 == len(amp) or amp[i] >= amp[i + 1]) and amp[i] > 0]
-    idx.sort(key=lambda i: -amp[i])
-    top = amp[idx[0]] if idx else 0.0
-    return [i for i in idx[:n] if amp[i] >= 1e-3 * top]
+def plot_spectrum(res, quantity: str, ax=None, *, n_peaks: int = 4, case_index: int | None = None,
+                  f_max: float | None = None):
+    """One-sided amplitude spectrum of `quantity` with its largest lines labelled.
 
+    The spectrum is :func:`jaxgear.metrics.amplitude_spectrum` and the lines are picked and
+    labelled by :func:`jaxgear.metrics.spectral_peaks`: combinations of the mesh frequency f_m
+    and the shaft frequencies f_s1, f_s2 (docs/outputs.md), sidebands only where the window
+    resolves them, alias images of mesh harmonics above Nyquist marked "alias of k fm" (grey),
+    other lines by their frequency.
 
-def plot_spectrum(res, quantity: str, ax=None, *, n_peaks: int = 4, case_index: int | None = None):
-    """One-sided amplitude spectrum of `quantity` with its largest peaks labelled.
+    **Arguments:**
 
-    Peaks are labelled by :func:`jaxgear.metrics.label_frequency` as combinations of the mesh
-    frequency f_m and the shaft frequencies f_s1, f_s2 (MODEL.md §7), or by their frequency.
+    - `res`: a :class:`jaxgear.Response` (batched ones need `case_index`).
+    - `quantity`: a name of :data:`QUANTITIES`.
+    - `ax`: matplotlib axes to draw on (default: a new figure).
+    - `n_peaks`: how many lines to label.
+    - `f_max`: upper end of the frequency axis, Hz (default: (3 + 1/2) f_m, at most Nyquist).
 
     **Returns:** the axes.
     """
-    from .io import _spectrum
-
-    x = _signal(res, quantity, case_index)
+    x = np.asarray(_signal(res, quantity, case_index), dtype=float)
     ts = _pick(np.asarray(res.ts), case_index, "time axis")
-    rate = round((ts.shape[0] - 1) / float(ts[-1] - ts[0]), 6)
-    f, amp = _spectrum(np.asarray(x, dtype=float), 0, rate)  # as metrics.amplitude_spectrum
+    rate = sample_rate_of(ts)
+    f, amp = amplitude_spectrum(x, rate)
+    f_m = float(res.f_mesh)
+    top = min((LABELLED_HARMONICS + 0.5) * f_m if f_max is None else f_max, 0.5 * rate)
+    band = (f > 0.0) & (f <= top + 1e-9)
     kind, label = QUANTITIES[quantity]
-    unit, fac = _display(kind, amp)
+    unit, fac = _display(kind, amp[band])
     ax = _new_ax(ax)
-    ax.vlines(f[1:], 0.0, amp[1:] * fac, lw=1.2)
-    ax.set_xlim(0.0, f[-1])
+    ax.vlines(f[band], 0.0, amp[band] * fac, lw=1.2)
+    ax.set_xlim(0.0, top)
     ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel(f"{label} amplitude [{unit}]")
+    ax.set_ylabel(f"{label} [{unit}]")
     ax.grid(True, alpha=0.3)
-    for i in _peaks(f, amp, n_peaks):
-        name = label_frequency(float(f[i]), float(res.f_mesh), float(res.f_shaft1),
-                               float(res.f_shaft2))
-        ax.annotate(name or f"{f[i]:.0f} Hz", (f[i], amp[i] * fac), textcoords="offset points",
-                    xytext=(0, 3), ha="center", fontsize=8)
-    ax.set_ylim(0.0, max(float(np.max(amp[1:]) * fac) * 1.15, 1e-30) if len(amp) > 1 else 1.0)
+    for p in spectral_peaks(f, amp, sample_rate=rate, f_mesh=f_m, f_shaft1=float(res.f_shaft1),
+                            f_shaft2=float(res.f_shaft2), n_peaks=n_peaks, f_max=top):
+        ax.annotate(p.label or f"{p.frequency:.0f} Hz", (p.frequency, p.amplitude * fac),
+                    textcoords="offset points", xytext=(0, 3), ha="center", fontsize=8,
+                    color="0.5" if p.aliased else "k", style="italic" if p.aliased else "normal")
+    peak = float(np.max(amp[band]) * fac) if band.any() else 0.0
+    ax.set_ylim(0.0, max(peak * 1.15, 1e-30))
     return ax
 
 
@@ -262,6 +273,7 @@ def run_figures(res, *, title: str = "") -> dict:
     `time_histories` (mesh and node quantities of MODEL.md §7), `spectra` (DTE, casing
     acceleration, input displacement, mesh stiffness) and `bearing_loads`.
     """
+    check_sample_rate(sample_rate_of(np.asarray(res.ts)), float(res.f_mesh))
     figs = {}
     fig, axes = _grid(4, 2, f"{title} time histories".strip())
     for q, ax in zip(_RUN_HISTORIES, axes):

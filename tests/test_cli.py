@@ -160,3 +160,19 @@ def test_help_and_cases(tmp_path, monkeypatch, capsys):
     assert jg.load_case(tmp_path / "builtin" / "agb.toml") == jg.cases.agb()
     assert cli.parse_overloads("-50:50:10") == [-50.0 + 10 * i for i in range(11)]
     assert cli.parse_overloads("-5,0,2.5") == [-5.0, 0.0, 2.5]
+
+
+def test_jaxgear_warnings_printed_once(capsys):
+    # the CLI prints each distinct jaxgear warning once, as one line, whatever the filters
+    import warnings
+
+    from jaxgear import cli
+    from jaxgear.metrics import check_sample_rate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # as under pytest: the CLI must still only print
+        with cli._warnings_once():
+            for _ in range(3):
+                assert check_sample_rate(2000.0, 425.0) is False
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("jaxgear: warning: sample rate 2000 Hz"), err
