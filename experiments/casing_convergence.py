@@ -10,6 +10,7 @@ the library default). Prints DOF counts, wall times, the radial seat stiffness
 1 / (K*⁻¹)_xx, 1 / (K*⁻¹)_yy of every bore (N/m) and the first condensed natural frequency.
 """
 
+import os
 import sys
 import tempfile
 import time
@@ -85,5 +86,9 @@ def main(sizes):
 
 
 if __name__ == "__main__":
+    # JAX's persistent compilation cache: a second run of the study does not recompile
+    jax.config.update("jax_compilation_cache_dir", os.path.join(
+        os.environ.get("JAXGEAR_CACHE", os.path.expanduser("~/.cache/jaxgear")), "jax"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     args = [float(a) for a in sys.argv[1:]]
     main(args or [0.03, 0.02, 0.015, C.build_box_casing.__kwdefaults__["mesh_size"]])

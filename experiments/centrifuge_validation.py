@@ -13,7 +13,7 @@ measurement node (input-end bearing housing), sampled at 10 240 Hz. Written to
   labelled peaks) at each g;
 - figures `acceleration_time` (time histories over the window, whole shaft revolutions),
   `acceleration_spectra` (amplitude spectra to 5 kHz, peaks labelled with f_s, f_m and their
-  harmonics/sidebands, `jaxgear.metrics.label_frequency`) and `lines_vs_g`.
+  harmonics/sidebands, `jaxgear.metrics.spectral_peaks`) and `lines_vs_g`.
 
 Run from the repository root:
 
@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import pathlib
 import sys
 import time
@@ -45,7 +46,7 @@ import numpy as np
 
 import jaxgear as jg
 from jaxgear import io as jio
-from jaxgear.metrics import label_frequency
+from jaxgear.metrics import amplitude_spectrum, spectral_peaks
 
 OUT = pathlib.Path(__file__).resolve().parent / "out" / "centrifuge_validation"
 ARM_RADIUS = 7.8  # m (docs/maneuvers.md, docs/reference-cases.md)
@@ -53,47 +54,25 @@ SPEEDS_RPM = (0.0, 33.8, 47.9, 58.6)  # 0, ≈10, ≈20, ≈30 g
 F_MAX = 5000.0  # Hz, upper end of the spectra (Nyquist of 10 240 Hz is 5 120 Hz)
 
 
-def _spectrum(x: np.ndarray, sample_rate: float) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided amplitude spectrum (mean removed), the convention of jaxgear.metrics."""
-    n = x.shape[-1]
-    amp = np.abs(np.fft.rfft(x - x.mean(axis=-1, keepdims=True), axis=-1)) * 2.0 / n
-    return np.fft.rfftfreq(n, 1.0 / sample_rate), amp
+def _peaks(f, a, sample_rate, model, n=6):
+    """The `n` largest lines of one spectrum below F_MAX, labelled by the package's peak
+    picker (`jaxgear.metrics.spectral_peaks`: unresolved sidebands unlabelled, alias images
+    marked); an unlabelled line is shown by its frequency."""
+    peaks = spectral_peaks(f, a, sample_rate=sample_rate, f_mesh=model.f_mesh,
+                           f_shaft1=model.f_shaft1, f_shaft2=model.f_shaft2, n_peaks=n,
+                           f_max=F_MAX, max_harmonic=int(F_MAX // model.f_mesh) + 1)
+    return [(p.index, p.label or f"{p.frequency:.0f} Hz") for p in peaks]
 
 
-def spectral_peaks(f, a, n=8, fmax=F_MAX):
-    """Indices of the `n` largest local maxima of the spectrum `a` below `fmax` (ascending f)."""
-    i = np.arange(1, len(a) - 1)
-    i = i[(a[i] >= a[i - 1]) & (a[i] >= a[i + 1]) & (f[i] <= fmax)]
-    return np.sort(i[np.argsort(a[i])[::-1][:n]])
-
-
-def peak_label(fp: float, df: float, f_mesh: float, f_s1: float, f_s2: float) -> str:
-    """`label_frequency` with a tolerance of half a frequency bin.
-
-    `label_frequency` tries mesh harmonics up to 10 f_m; above that (11 f_m = 4675 Hz is below
-    F_MAX) the line is labelled as k·f_m plus the label of its offset from (k−1)·f_m.
-    """
-    tol = 0.5 * df / min(f_s1, f_s2)
-    lab = label_frequency(fp, f_mesh, f_s1, f_s2, tol=tol)
-    k = int(round(fp / f_mesh))
-    if not lab and k > 10:
-        sub = label_frequency(fp - (k - 1) * f_mesh, f_mesh, f_s1, f_s2, tol=tol)
-        if sub.startswith("fm"):
-            lab = f"{k}fm{sub[2:]}"
-    return lab or f"{fp:.0f} Hz"
-
-
-def _lines(acc, f, a, model):
+def _lines(acc, f, a, model, sample_rate):
     """The leading spectral lines: mesh harmonics below F_MAX and the largest labelled peaks."""
-    df = f[1] - f[0]
     bins = {}
     for k in range(1, int(F_MAX // model.f_mesh) + 1):
         j = int(np.argmin(np.abs(f - k * model.f_mesh)))
         bins[j] = f"{k if k > 1 else ''}fm"
     for i in range(a.shape[0]):
-        for j in spectral_peaks(f, a[i], n=6):
-            bins.setdefault(int(j), peak_label(f[j], df, model.f_mesh, model.f_shaft1,
-                                               model.f_shaft2))
+        for j, lab in _peaks(f, a[i], sample_rate, model):
+            bins.setdefault(int(j), lab)
     order = sorted(bins)
     return [(bins[j], float(f[j]), a[:, j]) for j in order]
 
@@ -117,7 +96,7 @@ def _figures(sw, model, lines):
     ts = R.ts[0]
     fs = 1.0 / (ts[1] - ts[0])
     acc = R.accel_measurement[:, :, 0]
-    f, a = _spectrum(acc, fs)
+    f, a = amplitude_spectrum(acc, fs)
     df = f[1] - f[0]
     n = len(g)
     figs = {}
@@ -138,8 +117,7 @@ def _figures(sw, model, lines):
     for i in range(n):
         sel = f <= F_MAX
         ax[i].semilogy(f[sel], a[i, sel], lw=0.7)
-        for j in spectral_peaks(f, a[i], n=6):
-            lab = peak_label(f[j], df, model.f_mesh, model.f_shaft1, model.f_shaft2)
+        for j, lab in _peaks(f, a[i], fs, model):
             ax[i].annotate(lab, (f[j], a[i, j]), textcoords="offset points", xytext=(2, 3),
                            fontsize=7)
         ax[i].set(ylabel="amplitude (m/s²)", title=f"{g[i]:.1f} g", ylim=(a[i, sel].max() * 1e-4,
@@ -221,8 +199,8 @@ def main(
     ts = R.ts[0]
     fs = 1.0 / (ts[1] - ts[0])
     acc = R.accel_measurement[:, :, 0]
-    f, a = _spectrum(acc, fs)
-    lines = _lines(acc, f, a, model)
+    f, a = amplitude_spectrum(acc, fs)
+    lines = _lines(acc, f, a, model, fs)
 
     # bearing force balance along x: Σ F_b,x = Ω² (m R + Σ m x) (centrifugal d'Alembert load)
     m_tot, s_x = shaft_first_moments(case, float(model.mesh.mesh.geometry.a_w))
@@ -279,4 +257,8 @@ def _cli(argv=None):
 
 
 if __name__ == "__main__":
+    # JAX's persistent compilation cache: a second run of the study does not recompile
+    jax.config.update("jax_compilation_cache_dir", os.path.join(
+        os.environ.get("JAXGEAR_CACHE", os.path.expanduser("~/.cache/jaxgear")), "jax"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     sys.exit(_cli())

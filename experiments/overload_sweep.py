@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import pathlib
 import sys
 import time
@@ -42,7 +43,7 @@ import numpy as np
 
 import jaxgear as jg
 from jaxgear import io as jio
-from jaxgear.metrics import label_frequency
+from jaxgear.metrics import amplitude_spectrum, spectral_peaks
 
 OUT = pathlib.Path(__file__).resolve().parent / "out" / "overload_sweep"
 OVERLOADS_G = tuple(float(g) for g in range(-50, 51, 10))
@@ -52,30 +53,16 @@ UM, MM = 1e6, 1e3  # m -> µm, m -> mm (plot scaling only)
 # ------------------------------------------------------------------------------ plotting glue
 
 
-def _spectrum(x: np.ndarray, sample_rate: float) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided amplitude spectrum (mean removed), the convention of jaxgear.metrics."""
-    n = x.shape[-1]
-    amp = np.abs(np.fft.rfft(x - x.mean(axis=-1, keepdims=True), axis=-1)) * 2.0 / n
-    return np.fft.rfftfreq(n, 1.0 / sample_rate), amp
-
-
-def _peaks(f, a, n=4, fmin=1.0):
-    """The `n` largest local maxima of a spectrum above `fmin` Hz, as (f, amplitude) pairs."""
-    i = np.arange(1, len(a) - 1)
-    i = i[(a[i] >= a[i - 1]) & (a[i] >= a[i + 1]) & (f[i] >= fmin)]
-    i = i[np.argsort(a[i])[::-1][:n]]
-    return [(float(f[j]), float(a[j])) for j in sorted(i)]
-
-
-def _label(ax, f, a, freqs, scale, fmax):
-    """Annotate the largest spectral lines with their f_m / f_s labels (half-bin tolerance)."""
-    df = f[1] - f[0]
-    tol = 0.5 * df / min(freqs[1], freqs[2])
-    sel = f <= fmax
-    for fp, ap in _peaks(f[sel], a[sel], n=4):
-        lab = label_frequency(fp, *freqs, tol=tol)
-        ax.annotate(lab or f"{fp:.0f} Hz", (fp, ap * scale), textcoords="offset points",
-                    xytext=(2, 4), fontsize=7)
+def _label(ax, f, a, sample_rate, model, scale, fmax):
+    """Annotate the largest spectral lines with their f_m / f_s labels (the package's peak
+    picker: unresolved sidebands get none, alias images are marked)."""
+    for p in spectral_peaks(f, a, sample_rate=sample_rate, f_mesh=model.f_mesh,
+                            f_shaft1=model.f_shaft1, f_shaft2=model.f_shaft2, n_peaks=4,
+                            f_max=fmax):
+        if p.frequency < 1.0:
+            continue
+        ax.annotate(p.label or f"{p.frequency:.0f} Hz", (p.frequency, p.amplitude * scale),
+                    textcoords="offset points", xytext=(2, 4), fontsize=7)
 
 
 def _pick(og: np.ndarray) -> list[int]:
@@ -91,7 +78,6 @@ def _figures(sw, model, extras) -> dict:
     ts = R.ts[0]
     t_ms = (ts - ts[0]) * 1e3
     fs = 1.0 / (ts[1] - ts[0])
-    freqs = (model.f_mesh, model.f_shaft1, model.f_shaft2)
     fmax = 4.5 * model.f_mesh
     sel = _pick(og)
     figs = {}
@@ -100,10 +86,10 @@ def _figures(sw, model, extras) -> dict:
         """Time history (first axis) and spectrum (second) of `series[i]` at the picked cases."""
         for i in sel:
             axes[0].plot(t_ms, series[i] * scale, lw=0.8, label=f"{og[i]:+.0f} g")
-            f, a = _spectrum(series[i], fs)
+            f, a = amplitude_spectrum(series[i], fs)
             axes[1].plot(f, a * scale, lw=0.8, label=f"{og[i]:+.0f} g")
-        f, a = _spectrum(series[sel[-1]], fs)
-        _label(axes[1], f, a, freqs, scale, fmax)
+        f, a = amplitude_spectrum(series[sel[-1]], fs)
+        _label(axes[1], f, a, fs, model, scale, fmax)
         axes[0].set(xlabel="time in window (ms)", ylabel=unit, title=title)
         axes[1].set(xlabel="frequency (Hz)", ylabel=f"amplitude ({unit.split('(')[-1]}",
                     title=f"{title}: spectrum", xlim=(0, fmax))
@@ -238,8 +224,8 @@ def _extras(sw, model, case) -> dict[str, np.ndarray]:
     radial = np.hypot(F[..., 0], F[..., 1])
     ts = R.ts[0]
     fs = 1.0 / (ts[1] - ts[0])
-    f, a_ste = _spectrum(R.mesh["ste"], fs)
-    f, a_b = _spectrum(R.mesh["backlash"], fs)
+    f, a_ste = amplitude_spectrum(R.mesh["ste"], fs)
+    f, a_b = amplitude_spectrum(R.mesh["backlash"], fs)
 
     def line(a, f0):
         return a[:, int(np.argmin(np.abs(f - f0)))]
@@ -394,4 +380,8 @@ def _cli(argv=None):
 
 
 if __name__ == "__main__":
+    # JAX's persistent compilation cache: a second run of the study does not recompile
+    jax.config.update("jax_compilation_cache_dir", os.path.join(
+        os.environ.get("JAXGEAR_CACHE", os.path.expanduser("~/.cache/jaxgear")), "jax"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     sys.exit(_cli())

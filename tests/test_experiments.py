@@ -24,6 +24,7 @@ import pytest
 import xarray as xr
 
 import jaxgear as jg
+from jaxgear.metrics import amplitude_spectrum
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CASES = ROOT / "jaxgear" / "cases"
@@ -130,15 +131,22 @@ def test_center_distance_offset_monotonic(overload):
 
 
 def test_mesh_lines_at_mesh_frequency(overload):
-    """The largest k_m line is at f_m; so is the largest DTE line above the once-per-rev band."""
+    """The largest k_m line is at f_m; so is the largest DTE line above the once-per-rev band.
+
+    The 10 ms window holds a quarter of a driving-shaft revolution, so the runout terms of the
+    DTE (8 / 11 µm at 25 / 10 Hz) are a slow curve across it whose leakage would swamp the f_m
+    line: a fitted cubic is removed first (it leaves < 2 % of the runout, far below the f_m
+    line, and takes almost nothing from a line with 5.75 periods in the window).
+    """
     _, r, _ = overload
     res = r["sweep"].responses
     fs = 1.0 / float(res.ts[0, 1] - res.ts[0, 0])
     f_m = r["model"].f_mesh
+    t = np.asarray(res.ts[0] - res.ts[0, 0])
     for name, fmin in (("stiffness", 1.0), ("dte", 0.5 * f_m)):
         x = np.asarray(res.mesh[name])
-        f = np.fft.rfftfreq(x.shape[1], 1.0 / fs)
-        amp = np.abs(np.fft.rfft(x - x.mean(1, keepdims=True), axis=1))
+        trend = np.polynomial.polynomial.polyval(t, np.polynomial.polynomial.polyfit(t, x.T, 3))
+        f, amp = amplitude_spectrum(x - trend, fs, axis=1)
         band = f >= fmin
         peak = f[band][np.argmax(amp[:, band], axis=1)]
         np.testing.assert_allclose(peak, f_m, atol=0.5 * (f[1] - f[0]), err_msg=name)
