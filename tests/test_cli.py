@@ -53,6 +53,7 @@ def test_run_builtin_end_to_end(tmp_path):
     assert "B1 rad [kN]" in r.stdout and "[1/4] building" in r.stderr
 
 
+@pytest.mark.slow  # a second end-to-end subprocess run (the run e2e test stays fast)
 def test_sweep_example_case_end_to_end(tmp_path):
     case = ROOT / "examples" / "helical_reducer.toml"
     r = _run(["sweep", str(case), "--overloads", "-10:10:10", "--out", "sw", "--quiet",

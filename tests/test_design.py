@@ -33,13 +33,15 @@ def _case():
 def _allow_rank_promotion():
     # jaxgear/solve.py `_postprocess` adds q_s (n,) to (T, n) (reported to the lead); until it
     # broadcasts explicitly, these tests run with implicit rank promotion allowed
-    with jax.numpy_rank_promotion("allow"):
+    # (and optax's L-BFGS line search mixes int32 and int64 counters, which strict dtype
+    # promotion, set in conftest.py, refuses)
+    with jax.numpy_rank_promotion("allow"), jax.numpy_dtype_promotion("standard"):
         yield
 
 
 @pytest.fixture(scope="module")
-def model():
-    return jg.build(_case())
+def model(agb_coarse):
+    return agb_coarse[1]  # = jg.build(_case()), built once per session (conftest.py)
 
 
 @pytest.fixture(scope="module")
@@ -67,6 +69,7 @@ def test_bounds_map_roundtrip():
     np.testing.assert_allclose(float(d.to_params(jnp.zeros(2))["b"]), np.sqrt(10.0 * 1e4))
 
 
+@pytest.mark.slow  # 4 L-BFGS steps through the solve (minutes)
 def test_optimiser_decreases_objective_monotonically(run):
     obj, res = run
     h = np.asarray(res.history)
@@ -80,6 +83,7 @@ def test_optimiser_decreases_objective_monotonically(run):
     assert np.all((np.asarray(res.params_history) > lo) & (np.asarray(res.params_history) < hi))
 
 
+@pytest.mark.slow  # 4 L-BFGS steps through the solve (minutes)
 def test_resimulated_optimum_matches_reported_gain(run):
     obj, res = run
     f_opt = np.asarray(obj.metrics(res.z))

@@ -1,6 +1,5 @@
 """Assembled gearbox (MODEL.md §4–6): statics by hand, torque path, base loads, gyroscopics."""
 
-import dataclasses
 import math
 
 import equinox as eqx
@@ -30,10 +29,8 @@ def _shaft_mass_props(shaft):
 
 
 @pytest.fixture(scope="module")
-def agb():
-    case = jg.cases.agb()
-    case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
-    return case, jg.build(case)
+def agb(agb_coarse):
+    return agb_coarse  # (case, model), 40 mm casing: built once per session (conftest.py)
 
 
 @pytest.fixture(scope="module")

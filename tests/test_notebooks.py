@@ -11,6 +11,9 @@ import pytest
 from nbclient import NotebookClient
 
 NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+#: notebooks run only in the slow tier (the sensitivity-and-design walkthrough differentiates
+#: and optimises through the full solve: minutes even with JAXGEAR_QUICK=1)
+SLOW = {"03_sensitivity_and_design"}
 
 
 def test_all_notebooks_found():
@@ -19,7 +22,11 @@ def test_all_notebooks_found():
                      "03_sensitivity_and_design.ipynb"]
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+@pytest.mark.parametrize(
+    "path",
+    [pytest.param(p, marks=pytest.mark.slow) if p.stem in SLOW else p for p in NOTEBOOKS],
+    ids=[p.stem for p in NOTEBOOKS],
+)
 def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("JAXGEAR_QUICK", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")

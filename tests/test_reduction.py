@@ -13,10 +13,8 @@ DUR = dict(duration=0.006, transient=0.01, sample_rate=25600.0)
 
 
 @pytest.fixture(scope="module")
-def model():
-    case = jg.cases.agb()
-    case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
-    return jg.build(case)
+def model(agb_coarse):
+    return agb_coarse[1]  # 40 mm casing, built once per session (conftest.py)
 
 
 def test_static_equilibrium_solves_the_full_nonlinear_problem(model):
@@ -42,6 +40,7 @@ def test_mean_mesh_force_carries_the_input_torque(model):
     np.testing.assert_allclose(F_n, expected, rtol=1e-3)
 
 
+@pytest.mark.slow  # several builds and simulations
 def test_modal_truncation_converges_with_the_cutoff(model):
     # the default cut-off (8 kHz) against twice it: summaries within the accuracy targets
     # of DESIGN.md/issue 8 (1 % bearing loads, 2 % DTE RMS)

@@ -7,7 +7,6 @@ error O(h²) ~ 1e-7 relative; h = 1e-4 was measured too small for the weakly cou
 (elasticities ~ 3e-5, where the solver's ~1e-12 relative rounding noise / h reached 1e-3). The adaptive (default) controller is checked separately at its own tolerance.
 """
 
-import dataclasses
 
 import diffrax as dfx
 import equinox as eqx
@@ -57,10 +56,8 @@ def _allow_rank_promotion():
 
 
 @pytest.fixture(scope="module")
-def model():
-    case = jg.cases.agb()
-    case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
-    return jg.build(case)
+def model(agb_coarse):
+    return agb_coarse[1]  # 40 mm casing, built once per session (conftest.py)
 
 
 @pytest.fixture(scope="module")
@@ -87,6 +84,7 @@ def _fd(model, maneuver, wrt, metrics, settings, h_rel=H_REL):
     return np.asarray(J.T), np.asarray(base)  # (M, P)
 
 
+@pytest.mark.slow  # the 13-parameter reverse-mode Jacobian (minutes)
 def test_gradients_match_central_differences(model, maneuver, reverse):
     J_fd, base = _fd(model, maneuver, WRT, METRICS, SETTINGS)
     f0 = np.asarray(reverse.values)
@@ -101,6 +99,7 @@ def test_gradients_match_central_differences(model, maneuver, reverse):
                             f"AD {E_ad[:, j]}, FD {E_fd[:, j]}")
 
 
+@pytest.mark.slow  # the 13-parameter reverse-mode Jacobian (minutes)
 def test_forward_mode_matches_reverse(model, maneuver, reverse):
     fwd = jg.sensitivities(model, maneuver, metrics=METRICS, wrt=WRT, mode="forward", **SETTINGS)
     J_r, J_f = np.asarray(reverse.jacobian), np.asarray(fwd.jacobian)
@@ -109,6 +108,7 @@ def test_forward_mode_matches_reverse(model, maneuver, reverse):
     np.testing.assert_allclose(np.asarray(fwd.values), np.asarray(reverse.values), rtol=1e-12)
 
 
+@pytest.mark.slow  # rtol 1e-8 forward mode + FD (minutes)
 def test_adaptive_controller_gradient(model, maneuver):
     """Adaptive PID controller: AD and FD (h = 1e-3 p) agree to 1e-3 at rtol = 1e-8."""
     wrt = ("bearing1.k_radial", "overload")
@@ -124,6 +124,7 @@ def test_adaptive_controller_gradient(model, maneuver):
         assert err < 1e-3, f"{name}: relative error {err:.2e} with the adaptive controller"
 
 
+@pytest.mark.slow  # the 13-parameter reverse-mode Jacobian (minutes)
 def test_labelled_results(reverse):
     d = reverse.as_dict()
     assert set(d) == set(METRICS) and set(d["dte_rms"]) == set(WRT)
@@ -190,10 +191,8 @@ def test_bad_arguments(model, maneuver):
 
 
 @pytest.fixture(scope="module")
-def rig():
-    case = jg.cases.centrifuge_rig()
-    case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
-    return jg.build(case)
+def rig(rig_coarse):
+    return rig_coarse[1]  # 40 mm casing, built once per session (conftest.py)
 
 
 def test_gradient_smooth_across_contact_loss(rig):

@@ -1,6 +1,5 @@
 """Coupled dynamics (MODEL.md §6–7): torque path, power balance, spectra, overload linearity."""
 
-import dataclasses
 import math
 
 import equinox as eqx
@@ -40,10 +39,8 @@ def _hand_gear(case):
 
 
 @pytest.fixture(scope="module")
-def agb():
-    case = jg.cases.agb()
-    case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
-    model = jg.build(case)
+def agb(agb_coarse):
+    case, model = agb_coarse  # 40 mm casing, built once per session (conftest.py)
     n0 = _TRACES[0]
     res0 = jg.simulate(model, _flight(0.0), **SIM)
     traces_first = _TRACES[0] - n0
@@ -96,7 +93,12 @@ def test_power_balance_over_whole_mesh_periods(agb):
     del th_in
 
 
-def _check_harmonic_lines(x, fs, f_m, *, f_min=0.0, harmonics=(2, 3)):
+def _check_harmonic_lines(x, fs, f_m, *, f_min=0.0, harmonics=(2, 3), detrend=None):
+    if detrend is not None:
+        # remove a fitted polynomial: the runout terms (8–11 µm at 10–25 Hz) are a slow curve
+        # across a 10 ms window whose leakage would otherwise hide the f_m line
+        t = np.arange(np.shape(x)[0], dtype=float)
+        x = np.asarray(x) - np.polyval(np.polyfit(t, np.asarray(x), detrend), t)
     f, A = amplitude_spectrum(x, fs)
     f, A = np.asarray(f), np.asarray(A)
     df = f[1] - f[0]
@@ -117,7 +119,7 @@ def test_agb_spectra_show_mesh_harmonics(agb):
     # content (parametric only: the case's static TE has two harmonics) is below the leakage
     # of the runout over a 6-period window, so only f_m and 2 f_m are required
     _check_harmonic_lines(res.mesh["dte"], SIM["sample_rate"], 575.0, f_min=287.5,
-                          harmonics=(2,))
+                          harmonics=(2,), detrend=3)
 
 
 def test_small_overloads_respond_linearly(agb):
@@ -171,9 +173,8 @@ def test_unstable_setting_raises_instead_of_nan(agb):
 
 
 @pytest.fixture(scope="module")
-def rig():
-    case = jg.cases.centrifuge_rig()
-    model = jg.build(case)
+def rig(rig_coarse):
+    case, model = rig_coarse  # 40 mm casing (mesh-level checks), built once (conftest.py)
     return dict(case=case, model=model, res=jg.simulate(model, jg.LevelFlight(0.0), **RIG_SIM))
 
 
@@ -192,7 +193,7 @@ def test_rig_dte_spectrum_and_mean_force(rig):
     Fn = float(jnp.mean(res.mesh["force_normal"]))
     assert abs(Fn / (T / (rb1 * math.cos(beta_b))) - 1.0) < 0.01, Fn
     _check_harmonic_lines(res.mesh["dte"], RIG_SIM["sample_rate"], 425.0, f_min=212.5,
-                          harmonics=(2,))
+                          harmonics=(2,), detrend=3)
 
 
 # ------------------------------------------------------------------- the default RK solver

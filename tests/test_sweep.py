@@ -8,7 +8,6 @@ the solver tolerance: rounding differences between the batched and unbatched mat
 can flip a step acceptance, after which the trajectories differ at the tolerance level.
 """
 
-import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -25,10 +24,8 @@ ACCEL_G = (-5.0, 0.0, 5.0)
 
 
 @pytest.fixture(scope="module")
-def model():
-    case = jg.cases.agb()
-    case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
-    return jg.build(case)
+def model(agb_coarse):
+    return agb_coarse[1]  # 40 mm casing, built once per session (conftest.py)
 
 
 def test_sweep_equals_separate_simulations(model):
