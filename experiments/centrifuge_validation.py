@@ -2,7 +2,8 @@
 
 The rig gearbox sits on a 7.8 m centrifuge arm turning at 0, 33.8, 47.9 and 58.6 r/min
 (`jaxgear.RotatingBase`; Ω²R ≈ 0, 10, 20, 30 g along body +x, plus Coriolis, centripetal
-gradient and gyroscopic terms, docs/maneuvers.md). All four cases run in one vmapped `jaxgear.sweep`.
+gradient and gyroscopic terms, docs/maneuvers.md). All four cases run in one vmapped
+`jaxgear.sweep`.
 The output is what the rig's accelerometer measures: the x acceleration of the casing
 measurement node (input-end bearing housing), sampled at 10 240 Hz. Written to
 `experiments/out/centrifuge_validation/`:

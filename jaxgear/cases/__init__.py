@@ -1,4 +1,5 @@
-"""Built-in cases (docs/reference-cases.md): the accessory-gearbox stage and the centrifuge test rig.
+"""Built-in cases (docs/reference-cases.md): the accessory-gearbox stage and the centrifuge
+test rig.
 
 Each factory returns a :class:`jaxgear.Case`. The same cases ship as TOML files beside this
 module (`agb.toml`, `centrifuge_rig.toml`), written by `save_case` and checked in the tests to

@@ -682,7 +682,8 @@ def gear_pair(
     - `check`: validate the pair (needs concrete values; skipped automatically when an input
       is a JAX tracer, e.g. inside `jit`/`vmap`). Checks, in this order: input ranges
       ($z \ge 1$, $m_n > 0$, $\alpha_n$, $\beta$, $b > 0$, $h_a^*, h_f^* > 0$,
-      $\rho_f^* \ge 0$, given diameters finite with $d_f < d_a$), the centre distance ($|\cos\alpha_{wt}| \le 1$, tip/root clearance
+      $\rho_f^* \ge 0$, given diameters finite with $d_f < d_a$), the centre distance
+      ($|\cos\alpha_{wt}| \le 1$, tip/root clearance
       $a_w - r_{a1} - r_{f2} \ge 0$ and mirror), tips outside the base circles, undercut of
       either gear ($x < x'_{min}$, :func:`undercut_limit`), pointed teeth (normal tip
       thickness $s_{an} < 0.2\,m_n$), interference ($s_A < 0$: the wheel tip reaches beyond
