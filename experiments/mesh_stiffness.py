@@ -1,4 +1,4 @@
-"""Time-varying mesh stiffness of the two reference pairs (MODEL.md §3.4, §8).
+"""Time-varying mesh stiffness of the two reference pairs (docs/gear-mesh.md, docs/reference-cases.md).
 
 Plots k_m over two mesh periods for the accessory-gearbox helical pair at
 Δa = −50, 0, +50 µm and for the spur rig pair, writes the figure to experiments/out/, and
@@ -104,4 +104,8 @@ def main():
 
 
 if __name__ == "__main__":
+    # JAX's persistent compilation cache: a second run of the study does not recompile
+    jax.config.update("jax_compilation_cache_dir", os.path.join(
+        os.environ.get("JAXGEAR_CACHE", os.path.expanduser("~/.cache/jaxgear")), "jax"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     main()

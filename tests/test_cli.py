@@ -110,6 +110,7 @@ def test_run_builtin_end_to_end_twice_cached_and_no_stale_files(tmp_path, cache_
     print(f"first run {t1 - t0:.1f} s, second run {t2 - t1:.1f} s")
 
 
+@pytest.mark.slow  # a second end-to-end subprocess run (the run e2e test stays fast)
 def test_sweep_example_case_end_to_end(tmp_path, cache_dir):
     case = ROOT / "examples" / "helical_reducer.toml"
     r = _run(["sweep", str(case), "--overloads", "-10:10:10", "--out", "sw", "--quiet",

@@ -1,4 +1,4 @@
-"""Case A: the accessory-gearbox stage of the reference study (MODEL.md §8A).
+"""Case A: the accessory-gearbox stage of the reference study (docs/reference-cases.md).
 
 Given by the study: the helical pair (m_n 4.25 mm, α_n 25°, z 23/57, β 15°, b 70 mm, x 0),
 gear-shaft masses 5.6 kg (driving) and 28.7 kg (driven), 1500 r/min and 300 kW input, four
@@ -59,9 +59,9 @@ def _segments_mass(segments, rho):
 
 
 def agb() -> Case:
-    """The accessory-gearbox stage (MODEL.md §8A) with documented plausible choices."""
+    """The accessory-gearbox stage (docs/reference-cases.md) with documented plausible choices."""
     rho = STEEL.rho
-    # Pitch radii from ISO 21771 (MODEL.md §3.1): r1 = 50.599 mm, r2 = 125.398 mm.
+    # Pitch radii from ISO 21771 (docs/gear-mesh.md): r1 = 50.599 mm, r2 = 125.398 mm.
     r1 = 23 * 4.25 * MM / math.cos(math.radians(15.0)) / 2.0
     r2 = 57 * 4.25 * MM / math.cos(math.radians(15.0)) / 2.0
 
@@ -136,12 +136,11 @@ def agb() -> Case:
         # is taken as half the pinion's f_fα (peak-to-peak f_fα), the 2 f_m one a third of that.
         te_amplitudes=(3.68e-6, 1.23e-6),
         te_phases=(0.0, 0.0),
-        # Once-per-rev runout: eccentricity F_r/2 times sin α_wt cos β_b = 0.4226 (its share
-        # along the line of centres): 8.34 µm × 0.4226 and 11.23 µm × 0.4226. Note: the field
-        # is the TE amplitude on the flank normal, for which a rotating eccentricity E gives
-        # E cos β_b; these values are ~2.3× smaller than that reading (left as chosen).
-        runout1=3.52e-6,
-        runout2=4.75e-6,
+        # Once-per-rev runout: the field is the TE amplitude on the flank normal, e = E cos β_b
+        # for a centre eccentricity E = F_r/2 (F_r is the total indicator reading of the radial
+        # runout): 8.34 µm × cos 13.566° = 8.11 µm and 11.23 µm × 0.9721 = 10.92 µm.
+        runout1=8.11e-6,
+        runout2=10.92e-6,
         damping_ratio=0.05,  # 0.03–0.1 is the range used in gear-dynamics literature
         # Tooth entry/exit smoothing 0.6 mm along the LoA (≈ 5 % of p_bt = 12.45 mm): the
         # width over which a real pair takes up load (tip relief, elastic approach); with 24
@@ -150,8 +149,8 @@ def agb() -> Case:
         n_slices=24,
     )
 
-    # Bearings: rolling-element bearings of order 5e8 N/m radially (MODEL.md §8A gives
-    # 1e8–1e9), axial 2e8 N/m, tilting 5e4 N·m/rad (deep-groove ball bearings), θz free.
+    # Bearings: rolling-element bearings of order 5e8 N/m radially (docs/reference-cases.md
+    # gives 1e8–1e9), axial 2e8 N/m, tilting 5e4 N·m/rad (deep-groove ball bearings), θz free.
     # Damping 2e3 N·s/m radial (order of rolling-bearing damping with oil film).
     def brg(name, shaft, node, k_r=5e8):
         return Bearing(name, shaft, node, name, k_radial=k_r, k_axial=2e8, k_tilt=5e4,

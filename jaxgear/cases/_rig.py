@@ -1,4 +1,4 @@
-"""Case B: the centrifuge test rig of the reference study (MODEL.md §8B).
+"""Case B: the centrifuge test rig of the reference study (docs/reference-cases.md).
 
 Given by the study: a spur pair m 2 mm, α 20°, z 17/42, face widths 12 / 10 mm, input
 1500 r/min, load torque 1.85 N·m (at the driven shaft), on a 7.8 m centrifuge arm at
@@ -29,7 +29,7 @@ MM = 1e-3
 STEEL = Material("steel 42CrMo4 (test gears)", 206e9, 0.3, 7850.0)
 HOUSING = Material("steel S355 (welded rig housing)", 206e9, 0.3, 7850.0)
 
-LOAD_TORQUE = 1.85  # N·m at the driven shaft (MODEL.md §8B)
+LOAD_TORQUE = 1.85  # N·m at the driven shaft (docs/reference-cases.md)
 SPEED_RPM = 1500.0
 Z1, Z2 = 17, 42
 
@@ -41,7 +41,7 @@ def _disk(name, z, r_out, r_in, width, rho=7850.0):
 
 
 def centrifuge_rig() -> Case:
-    """The centrifuge test rig (MODEL.md §8B) with documented plausible choices."""
+    """The centrifuge test rig (docs/reference-cases.md) with documented plausible choices."""
     # Solid 20 mm shafts, 140 mm long; gear bodies as steel disks from the 10 mm shaft radius
     # to the pitch radius (17 mm and 42 mm), their own face widths.
     driving = Shaft(
@@ -94,10 +94,10 @@ def centrifuge_rig() -> Case:
         # TE f_m amplitude half the pinion's f_fα, the 2 f_m one a third of that (as case A).
         te_amplitudes=(3.56e-6, 1.19e-6),
         te_phases=(0.0, 0.0),
-        # runout: eccentricity F_r/2 × sin α_w = 0.342 (its share along the line of centres;
-        # the TE reading of the field would be E itself, ~2.9× larger — left as chosen)
-        runout1=2.88e-6,
-        runout2=3.69e-6,
+        # runout: the TE amplitude on the flank normal, e = E cos β_b with the eccentricity
+        # E = F_r/2; spur (cos β_b = 1): 16.8/2 = 8.40 µm and 21.6/2 = 10.80 µm
+        runout1=8.40e-6,
+        runout2=10.80e-6,
         damping_ratio=0.05,
         contact_smoothing=0.3e-3,  # ≈ 5 % of p_bt = 5.90 mm, as for the AGB pair
         n_slices=1,  # spur: every slice would be identical
