@@ -11,7 +11,7 @@ solver, and compared with the baseline in a table.
 Writes to experiments/out/: `bearing_design_history.png` (objective and stiffnesses per
 iteration), `bearing_design.md` (baseline vs optimum table).
 
-Run: `python experiments/bearing_design.py [--quick] [--metric dte_rms|bearing1_radial_mean]`.
+Run: `python experiments/bearing_design.py [--quick] [--metric dte_std|bearing1_radial_mean]`.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ NAMES = tuple(f"bearing{i}.k_radial" for i in range(1, 5))
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--metric", default="dte_rms")
+    ap.add_argument("--metric", default="dte_std")
     ap.add_argument("--steps", type=int, default=15)
     args = ap.parse_args()
     case = jg.cases.agb()
@@ -79,7 +79,7 @@ def main():
     for n in NAMES:
         k0 = float(case.bearings[int(n[7]) - 1].k_radial)
         rows.append(f"| {n} (N/m) | {k0:.3g} | {k[n]:.3g} | {k[n] / k0 - 1:+.1%} |")
-    for m in dict.fromkeys((args.metric, "dte_rms",
+    for m in dict.fromkeys((args.metric, "dte_std",
                             *(f"bearing{i}_radial_mean" for i in range(1, 5)))):
         b, o = float(np.max(base[m])), float(np.max(opt[m]))
         rows.append(f"| worst {m} over envelope | {b:.4g} | {o:.4g} | {o / b - 1:+.2%} |")

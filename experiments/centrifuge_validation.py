@@ -231,7 +231,7 @@ def main(
     for lab, fl, amp in sorted(top, key=lambda L: L[1]):
         table.append(f"| {lab} | {fl:.1f} | " + " | ".join(f"{v:.4g}" for v in amp) + " |")
     S = {k: np.asarray(v) for k, v in sw.summary.items()}
-    table.append("| RMS a_x (m/s²) | | " + " | ".join(f"{v:.4g}" for v in S["casing_accel_x_rms"])
+    table.append("| RMS a_x (m/s²) | | " + " | ".join(f"{v:.4g}" for v in S["casing_accel_x_std"])
                  + " |")
     table = "\n".join(table)
     (out / "table.md").write_text(table + "\n", encoding="utf-8")

@@ -141,7 +141,7 @@ def _figures(sw, model, extras) -> dict:
     ax1 = ax[1, 1]
     vs_g(ax1, ["dte_mean"], UM, "µm", "dynamic TE vs overload", ["mean δ"])
     ax2 = ax1.twinx()
-    ax2.plot(og, S["dte_rms"] * UM, "s--", ms=3, color="C1", label="RMS (about mean)")
+    ax2.plot(og, S["dte_std"] * UM, "s--", ms=3, color="C1", label="RMS (about mean)")
     ax2.plot(og, S["dte_fm_amp"] * UM, "^--", ms=3, color="C2", label="f_m amplitude")
     ax2.set_ylabel("µm (fluctuation)")
     ax2.legend(fontsize=7, loc="lower right")
@@ -170,7 +170,7 @@ def _figures(sw, model, extras) -> dict:
 
     # 7. mesh force
     fig, ax = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
-    vs_g(ax[0], ["mesh_force_radial_rms", "mesh_force_axial_rms", "mesh_force_tangential_rms"],
+    vs_g(ax[0], ["mesh_force_radial_std", "mesh_force_axial_std", "mesh_force_tangential_std"],
          1.0, "N", "mesh force RMS (about mean)", ["radial", "axial", "tangential"])
     ax[1].plot(og, S["mesh_force_radial_p2p"], "o-", ms=3, label="radial")
     ax[1].plot(og, S["mesh_force_axial_p2p"], "o-", ms=3, label="axial")
@@ -187,7 +187,7 @@ def _figures(sw, model, extras) -> dict:
     # 8. contact stress
     fig, ax = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
     vs_g(ax[0], ["contact_stress_mean"], 1e-6, "MPa", "Hertzian stress, mean", ["mean"])
-    vs_g(ax[1], ["contact_stress_rms", "contact_stress_fm_amp"], 1e-6, "MPa",
+    vs_g(ax[1], ["contact_stress_std", "contact_stress_fm_amp"], 1e-6, "MPa",
          "Hertzian stress fluctuation", ["RMS (about mean)", "f_m amplitude"])
     for i in sel:
         ax[2].plot(t_ms, R.mesh["contact_stress"][i] * 1e-6, lw=0.8, label=f"{og[i]:+.0f} g")
@@ -262,8 +262,8 @@ def _markdown_table(sw, extras) -> str:
         ("δ mean (µm)", S["dte_mean"], UM, "{:.2f}"),
         ("δ f_m (µm)", S["dte_fm_amp"], UM, "{:.3f}"),
         ("b mean (µm)", S["backlash_mean"], UM, "{:.2f}"),
-        ("F_r rms (N)", S["mesh_force_radial_rms"], 1.0, "{:.1f}"),
-        ("F_t rms (N)", S["mesh_force_tangential_rms"], 1.0, "{:.1f}"),
+        ("F_r rms (N)", S["mesh_force_radial_std"], 1.0, "{:.1f}"),
+        ("F_t rms (N)", S["mesh_force_tangential_std"], 1.0, "{:.1f}"),
         ("σ_H mean (MPa)", S["contact_stress_mean"], 1e-6, "{:.1f}"),
         ("σ_H f_m (MPa)", S["contact_stress_fm_amp"], 1e-6, "{:.2f}"),
         ("B1 radial (kN)", S["bearing1_radial_mean"], 1e-3, "{:.2f}"),

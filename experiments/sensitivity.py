@@ -37,7 +37,7 @@ import numpy as np
 import jaxgear as jg
 
 OUT = pathlib.Path(__file__).parent / "out"
-METRICS = tuple(f"bearing{i}_radial_mean" for i in range(1, 5)) + ("dte_rms",)
+METRICS = tuple(f"bearing{i}_radial_mean" for i in range(1, 5)) + ("dte_std",)
 WRT = tuple(f"bearing{i}.k_{g}" for i in range(1, 5) for g in ("radial", "axial", "tilt")) + (
     "driving.disk_mass", "driven.disk_mass")
 
