@@ -38,6 +38,12 @@ from .metrics import SUMMARY_NAMES as SUMMARY_NAMES, summarize as summarize
 from .solve import Response as Response, simulate as simulate, static_equilibrium as static_equilibrium
 from .substructure import ReducedSubstructure as ReducedSubstructure
 from .sweep import Sweep as Sweep, sweep as sweep, sweep_parameter as sweep_parameter
+from .study import (
+    StudyResult as StudyResult,
+    open_study as open_study,
+    read_spec as read_spec,
+    study as study,
+)
 from .units import G0 as G0
 
 __version__ = "0.1.0"

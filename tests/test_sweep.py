@@ -50,3 +50,176 @@ def test_sweep_equals_separate_simulations(model):
 def test_sweep_argument_errors(model):
     with pytest.raises(ValueError, match="exactly one of accel_g or maneuvers"):
         jg.sweep(model)
+
+
+# ------------------------------------------------------------------ groups, devices, hosts
+#
+# Multi-device runs need XLA_FLAGS before jax starts, so they run in subprocesses. The cheap
+# tests shard a small batched ODE (the structure of `jaxgear.solve.simulate_batch`: one
+# adaptive step sequence per group, the error norm over the group's cases, so a case's result
+# depends on the group it is in); the slow test shards the gearbox sweep itself.
+
+import os
+import pathlib
+import socket
+import subprocess
+import sys
+import textwrap
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+_TOY = textwrap.dedent('''
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import diffrax as dfx
+    import jax.numpy as jnp
+    import numpy as np
+    from jaxgear.sweep import sharded_map
+
+    def toy(shared, group):
+        w = shared["w"]
+        k, x0 = group["k"], group["x0"]
+        sol = dfx.diffeqsolve(
+            dfx.ODETerm(lambda t, y, a: -k * y + jnp.sin(w * t) * (1 + k * y**2)), dfx.Tsit5(),
+            0.0, 3.0, 0.1, x0, saveat=dfx.SaveAt(t1=True),
+            stepsize_controller=dfx.PIDController(rtol=1e-4, atol=1e-6), max_steps=4096)
+        return {"y": sol.ys[-1], "steps": jnp.full(k.shape, sol.stats["num_steps"])}
+
+    n = 13
+    batch = {"k": jnp.linspace(0.5, 40.0, n)[::-1], "x0": jnp.cos(jnp.arange(n))}
+    shared = {"w": jnp.asarray(3.0)}
+''')
+
+
+def _run(script: str, env_extra: dict, tmp_path, name="script.py", args=()) -> subprocess.CompletedProcess:
+    p = tmp_path / name
+    p.write_text(script)
+    env = {**os.environ, **env_extra,
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.run([sys.executable, str(p), *args], env=env, capture_output=True,
+                          text=True, timeout=600, cwd=tmp_path)
+
+
+def test_sharded_groups_equal_single_device_groups(tmp_path):
+    script = _TOY + textwrap.dedent('''
+        assert len(jax.devices()) == 4
+        one = sharded_map(toy, batch, shared=shared, group_size=3, sort_key=batch["k"])
+        four = sharded_map(toy, batch, shared=shared, devices=4, group_size=3, sort_key=batch["k"])
+        two = sharded_map(toy, batch, shared=shared, devices=jax.devices()[:2], group_size=3,
+                          sort_key=batch["k"])
+        other = sharded_map(toy, batch, shared=shared, group_size=5, sort_key=batch["k"])
+        np.savez("out.npz", one=one["y"], four=four["y"], two=two["y"], other=other["y"],
+                 steps=one["steps"], k=np.asarray(batch["k"]))
+        try:
+            sharded_map(toy, batch, shared=shared, devices=5)
+        except ValueError as e:
+            print("ERR", e)
+    ''')
+    r = _run(script, {"XLA_FLAGS": "--xla_force_host_platform_device_count=4"}, tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    d = np.load(tmp_path / "out.npz")
+    np.testing.assert_allclose(d["four"], d["one"], rtol=1e-13, atol=0)
+    np.testing.assert_allclose(d["two"], d["one"], rtol=1e-13, atol=0)
+    # the grouping matters (shared step sequences), so the equality above checks the layout:
+    # another group size moves the results at the solver tolerance
+    assert np.max(np.abs(d["other"] - d["one"])) > 1e-9
+    # groups follow the sort key: stiffer (faster) cases share groups and need more steps
+    order = np.argsort(d["k"])
+    steps = d["steps"][order]
+    assert steps[0] < steps[-1]
+    assert ("ERR devices=5: only 4 device(s) exist (cpu); on a CPU, force more with "
+            "XLA_FLAGS=--xla_force_host_platform_device_count=N") in r.stdout
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_two_process_distributed_run_equals_single_process(tmp_path):
+    host = textwrap.dedent('''
+        import sys
+        import jax
+        pid, port = int(sys.argv[1]), sys.argv[2]
+        if pid >= 0:  # before any computation: each process is one host with one CPU device
+            jax.config.update("jax_cpu_collectives_implementation", "gloo")
+            jax.distributed.initialize(coordinator_address=f"127.0.0.1:{port}",
+                                       num_processes=2, process_id=pid)
+    ''') + _TOY + textwrap.dedent('''
+        if pid >= 0:
+            assert jax.process_count() == 2 and len(jax.devices()) == 2
+        out = sharded_map(toy, batch, shared=shared, devices=jax.devices(), group_size=4,
+                          sort_key=batch["k"])
+        if pid <= 0:  # gathered on process 0 (every process holds the full result)
+            np.save(f"y{pid}.npy", out["y"])
+        if pid >= 0:
+            jax.distributed.shutdown()
+    ''')
+    script = tmp_path / "host.py"
+    script.write_text(host)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    env.pop("XLA_FLAGS", None)
+    port = str(_free_port())
+    procs = [subprocess.Popen([sys.executable, str(script), str(i), port], cwd=tmp_path, env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for i in (0, 1)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    for p, (_, err) in zip(procs, outs):
+        assert p.returncode == 0, err[-3000:]
+    # the same study on one process with two devices (the same groups on each device)
+    single = subprocess.run([sys.executable, str(script), "-1", port], cwd=tmp_path, timeout=600,
+                            env={**env, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"},
+                            capture_output=True, text=True)
+    assert single.returncode == 0, single.stderr[-3000:]
+    np.testing.assert_allclose(np.load(tmp_path / "y0.npy"), np.load(tmp_path / "y-1.npy"),
+                               rtol=1e-13, atol=0)
+
+
+def test_sweep_device_errors(model):
+    with pytest.raises(ValueError, match=r"devices=3: only 1 device\(s\) exist"):
+        jg.sweep(model, accel_g=jnp.array(ACCEL_G), devices=3, **SIM)
+    with pytest.raises(ValueError, match=r"group_size=0: must be an integer >= 1"):
+        jg.sweep(model, accel_g=jnp.array(ACCEL_G), group_size=0, **SIM)
+
+
+@pytest.mark.slow
+def test_sharded_gearbox_sweep_equals_unsharded(tmp_path):
+    script = textwrap.dedent('''
+        import dataclasses
+        import jax
+        jax.config.update("jax_enable_x64", True)
+        import diffrax as dfx
+        import jax.numpy as jnp
+        import numpy as np
+        import jaxgear as jg
+        case = jg.cases.agb()
+        case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
+        model = jg.build(case)
+        sim = dict(duration=0.0015, transient=0.0015, sample_rate=25600.0)
+        acc = jnp.array([-20.0, 5.0, 0.0, 30.0, -5.0])
+        a = jg.sweep(model, accel_g=acc, group_size=3, keep_responses=False, **sim)
+        b = jg.sweep(model, accel_g=acc, devices=2, group_size=3, keep_responses=False, **sim)
+        fixed = dict(sim, stepsize_controller=dfx.ConstantStepSize())
+        c = jg.sweep(model, accel_g=acc, devices=2, keep_responses=False, **fixed)
+        d = jg.sweep(model, accel_g=acc, keep_responses=False, **fixed)
+        np.savez("sw.npz", **{f"a_{k}": v for k, v in a.summary.items()},
+                 **{f"b_{k}": v for k, v in b.summary.items()},
+                 **{f"c_{k}": v for k, v in c.summary.items()},
+                 **{f"d_{k}": v for k, v in d.summary.items()})
+    ''')
+    p = tmp_path / "sw.py"
+    p.write_text(script)
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    r = subprocess.run([sys.executable, str(p)], cwd=tmp_path, env=env, capture_output=True,
+                       text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr[-3000:]
+    z = np.load(tmp_path / "sw.npz")
+    for k in jg.SUMMARY_NAMES:
+        scale = np.max(np.abs(z[f"a_{k}"])) + 1e-300
+        # same groups on 1 or 2 devices: equal to rounding
+        np.testing.assert_allclose(z[f"b_{k}"], z[f"a_{k}"], rtol=0, atol=1e-9 * scale, err_msg=k)
+        # fixed step: independent of the grouping, so sharded == one batch to rounding
+        scale = np.max(np.abs(z[f"d_{k}"])) + 1e-300
+        np.testing.assert_allclose(z[f"c_{k}"], z[f"d_{k}"], rtol=0, atol=1e-9 * scale, err_msg=k)
