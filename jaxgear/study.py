@@ -687,8 +687,10 @@ def read_spec(path: str | os.PathLike) -> StudySpec:
     try:
         if name in _cases.BUILTIN:
             case = _cases.get(name)
-        else:
+        elif (path.parent / name).is_file():
             case = load_case(path.parent / name)
+        else:
+            raise FileNotFoundError(name)
     except FileNotFoundError:
         raise ValueError(f"{src}: study.case = {name!r} is neither a built-in case "
                          f"({sorted(_cases.BUILTIN)}) nor a case file") from None
