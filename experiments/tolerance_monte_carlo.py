@@ -13,19 +13,21 @@ written incrementally to `experiments/out/tolerance_monte_carlo/study.nc`, resum
 | `mesh.mesh.backlash.b0` (half gap) | uniform 60 … 120 µm                | 90 µm     |
 | `bearing1.k_radial`, `bearing3.k_radial` | truncated normal ±10 % (1 σ) in ±25 % | case |
 
-Reported (experiments/README.md): mean, standard deviation and 5/50/95 % quantiles of the
-mean radial bearing loads and of the DTE fluctuation, per overload, the worst cases and the
-rank-correlation ranking. The DTE fluctuation metric is looked up by name (`DTE_METRIC`):
+Reported (experiments/README.md, `out/tolerance_monte_carlo/report.txt`): mean, standard
+deviation and 5/50/95 % quantiles of the mean and peak-to-peak radial bearing loads, of the DTE
+fluctuation and of its f_m amplitude, per overload, the worst cases with their parameters and
+the rank-correlation ranking. The DTE fluctuation metric is looked up by name (`dte_metric()`):
 `dte_std` where the summary has it (RMS about the mean), else `dte_rms` (which is the RMS
 about the mean in summaries that have no `dte_std`).
 
-Run from the repository root (about 3-6 minutes on a 2-core CPU with the defaults):
+Run from the repository root (a few minutes on a 2-core CPU with the defaults):
 
-    python experiments/tolerance_monte_carlo.py [--n 48] [--chunk 16] [--mesh-size-mm 40]
+    python experiments/tolerance_monte_carlo.py [--n 128] [--chunk 32] [--mesh-size-mm 40]
 
-Defaults keep it short: a coarse casing mesh (40 mm elements instead of the case's size; the
-casing is stiff compared with the bearings and the mesh, so the bearing loads and the DTE move
-by well under the spread studied here), a 0.01 s window after a 0.01 s transient.
+Defaults keep it short: a coarse casing mesh (40 mm elements instead of the case's 20 mm), a
+0.04 s window (one revolution of the driving shaft, so the pinion runout is seen over a whole
+period) after a 0.01 s transient. The study is resumable: run it again after an
+interruption and it continues from the last finished chunk.
 """
 
 from __future__ import annotations
@@ -39,8 +41,6 @@ import time
 import jax
 
 jax.config.update("jax_enable_x64", True)
-
-import numpy as np
 
 import jaxgear as jg
 from jaxgear.sampling import TruncatedNormal, Uniform
@@ -72,15 +72,15 @@ def parameters(case) -> dict:
     }
 
 
-def main(n: int = 48, chunk: int = 16, mesh_size_mm: float = 40.0, duration: float = 0.01,
+def main(n: int = 128, chunk: int = 32, mesh_size_mm: float = 40.0, duration: float = 0.04,
          transient: float = 0.01, out: pathlib.Path = OUT, seed: int = 2026) -> str:
     case = jg.cases.agb()
     case = dataclasses.replace(case, casing=dataclasses.replace(case.casing,
                                                                 mesh_size=mesh_size_mm * 1e-3))
     model = jg.build(case)
     dte = dte_metric()
-    metrics = [f"bearing{i}_radial_mean" for i in range(1, 5)] + [dte, "dte_mean",
-                                                                  "casing_accel_x_rms"]
+    metrics = [f"bearing{i}_radial_mean" for i in range(1, 5)] + [
+        f"bearing{i}_radial_p2p" for i in range(1, 5)] + [dte, "dte_fm_amp", "dte_mean"]
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     res = study(model, parameters(case), n=n, store=out / "study.nc", overloads_g=OVERLOADS_G,
@@ -98,10 +98,10 @@ def main(n: int = 48, chunk: int = 16, mesh_size_mm: float = 40.0, duration: flo
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=48)
-    ap.add_argument("--chunk", type=int, default=16)
+    ap.add_argument("--n", type=int, default=128)
+    ap.add_argument("--chunk", type=int, default=32)
     ap.add_argument("--mesh-size-mm", type=float, default=40.0)
-    ap.add_argument("--duration", type=float, default=0.01)
+    ap.add_argument("--duration", type=float, default=0.04)
     ap.add_argument("--transient", type=float, default=0.01)
     a = ap.parse_args()
     print(main(a.n, a.chunk, a.mesh_size_mm, a.duration, a.transient))

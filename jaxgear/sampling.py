@@ -31,16 +31,16 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 __all__ = [
-    "Distribution",
-    "Uniform",
-    "Normal",
-    "TruncatedNormal",
-    "LogNormal",
-    "Triangular",
     "DISTRIBUTIONS",
+    "Distribution",
+    "LogNormal",
+    "Normal",
+    "Triangular",
+    "TruncatedNormal",
+    "Uniform",
+    "describe",
     "distribution_from_dict",
     "sample",
-    "describe",
     "sensitivity_ranking",
 ]
 

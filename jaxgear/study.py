@@ -43,9 +43,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import ArrayLike, Float
 
-from .maneuver import AbstractManeuver, LevelFlight
+from .maneuver import LevelFlight
 from .metrics import SUMMARY_NAMES, amplitude_spectrum, summarize
 from .sampling import (
     Distribution,
@@ -59,15 +59,15 @@ from .sweep import sharded_map
 from .units import G0
 
 __all__ = [
+    "SPECTRA",
     "FunctionModel",
     "StudyResult",
-    "SPECTRA",
-    "study",
+    "StudySpec",
     "open_study",
     "parameter_range",
-    "StudySpec",
     "read_spec",
     "report",
+    "study",
 ]
 
 #: signals whose amplitude spectra a study can keep
@@ -119,7 +119,7 @@ _PATH_TOKEN = re.compile(r"([A-Za-z_]\w*)|\[(\d+)\]")
 
 
 def _parse_path(path: str) -> list:
-    toks, i = [], 0
+    toks = []
     for part in path.split("."):
         pos = 0
         m = _PATH_TOKEN.match(part, pos)
@@ -133,7 +133,6 @@ def _parse_path(path: str) -> list:
                 return []
             toks.append(int(m.group(2)))
             pos = m.end()
-        i += 1
     return toks
 
 

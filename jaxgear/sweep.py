@@ -36,7 +36,7 @@ from .metrics import summarize
 from .solve import Response, simulate, simulate_batch
 from .units import G0
 
-__all__ = ["Sweep", "sweep", "sweep_parameter", "device_mesh", "sharded_map"]
+__all__ = ["Sweep", "device_mesh", "sharded_map", "sweep", "sweep_parameter"]
 
 _AXIS = "cases"
 
@@ -170,11 +170,9 @@ def sharded_map(
                          f"(got shapes {[np.shape(x) for x in leaves]})")
     mesh = device_mesh(devices, where=where)
     n_dev = mesh.devices.size
+    _check_group_size(group_size)
     if group_size is None:
         group_size = math.ceil(n / n_dev)
-    if isinstance(group_size, bool) or not (isinstance(group_size, (int, np.integer))
-                                            and group_size >= 1):
-        raise ValueError(f"group_size={group_size!r}: must be an integer >= 1")
     group_size = int(min(group_size, n))
     if sort_key is None:
         order = np.arange(n)
@@ -203,6 +201,12 @@ def sharded_map(
         out = multihost_utils.process_allgather(out, tiled=True)
     out = jax.tree_util.tree_map(np.asarray, out)
     return jax.tree_util.tree_map(lambda y: y[pos], out)
+
+
+def _check_group_size(group_size) -> None:
+    if group_size is not None and (isinstance(group_size, bool) or not (
+            isinstance(group_size, (int, np.integer)) and group_size >= 1)):
+        raise ValueError(f"group_size={group_size!r}: must be an integer >= 1")
 
 
 @eqx.filter_jit
@@ -327,6 +331,8 @@ def _parameter_group(shared, vs):
 
 def _grouped(fn, shared, batch, **kw):
     """`sharded_map` of a group function returning `(Response, summary)`; Response rebuilt."""
+    device_mesh(kw.get("devices"))  # argument errors before tracing the solve
+    _check_group_size(kw.get("group_size"))
     one = jax.tree_util.tree_map(lambda x: x[:1] if eqx.is_array(x) else x, batch)
     res_struct, _ = eqx.filter_eval_shape(fn, shared, one)
     res_arr, summ = sharded_map(_ArraysOnly(fn), batch, shared=shared, **kw)

@@ -8,19 +8,14 @@ parameter space (those cases must be recorded as failed, the others not).
 """
 
 import math
-import os
 import pathlib
-import subprocess
-import sys
 
 import h5netcdf
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy import stats
 
-import jaxgear as jg
-from jaxgear.sampling import Normal, TruncatedNormal, Uniform, LogNormal, describe, sample
+from jaxgear.sampling import LogNormal, Normal, TruncatedNormal, Uniform, describe, sample
 from jaxgear.study import FunctionModel, open_study, study
 
 BETA = {"a": 3.0, "b": -1.0, "c": 0.1}

@@ -6,8 +6,6 @@ nothing written. The full run builds the coarse AGB model and compiles a solve (
 """
 
 import argparse
-import dataclasses
-import math
 
 import numpy as np
 import pytest

@@ -10,14 +10,13 @@ can flip a step acceptance, after which the trajectories differ at the tolerance
 
 import dataclasses
 
+import diffrax as dfx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxgear as jg
-
-import diffrax as dfx
 
 SIM = dict(duration=0.005, transient=0.005, sample_rate=25600.0,
            stepsize_controller=dfx.ConstantStepSize())
