@@ -306,11 +306,15 @@ def sensitivity_ranking(params: Mapping[str, np.ndarray], y: np.ndarray) -> list
                 rho[j] = float(np.corrcoef(_ranks(X[:, j]), ry)[0, 1])
         sx = np.std(X, axis=0)
         live = sx > 0
-        A = np.concatenate([np.ones((n, 1)), X[:, live]], axis=1)
-        beta, *_ = np.linalg.lstsq(A, y, rcond=None)
-        src[live] = beta[1:] * sx[live] / np.std(y)
-        resid = y - A @ beta
-        r2 = float(1.0 - np.sum(resid**2) / np.sum((y - np.mean(y)) ** 2))
+        # standardise first: parameters span many decades (1e-6 m, 1e9 N/m), and a least-squares
+        # fit in raw units would drop the small columns as numerically zero
+        Z = (X[:, live] - np.mean(X[:, live], axis=0)) / sx[live]
+        zy = (y - np.mean(y)) / np.std(y)
+        A = np.concatenate([np.ones((n, 1)), Z], axis=1)
+        beta, *_ = np.linalg.lstsq(A, zy, rcond=None)
+        src[live] = beta[1:]
+        resid = zy - A @ beta
+        r2 = float(1.0 - np.sum(resid**2) / np.sum((zy - np.mean(zy)) ** 2))
     out = [{"parameter": k, "spearman": float(rho[j]), "src": float(src[j]), "r2": r2}
            for j, k in enumerate(names)]
     return sorted(out, key=lambda r: -abs(r["spearman"]))

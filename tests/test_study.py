@@ -15,7 +15,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxgear.sampling import LogNormal, Normal, TruncatedNormal, Uniform, describe, sample
+from jaxgear.sampling import (
+    LogNormal,
+    Normal,
+    TruncatedNormal,
+    Uniform,
+    describe,
+    sample,
+    sensitivity_ranking,
+)
 from jaxgear.study import FunctionModel, open_study, study
 
 BETA = {"a": 3.0, "b": -1.0, "c": 0.1}
@@ -77,6 +85,21 @@ def test_study_srcs_and_ranking_match_the_linear_model(tmp_path):
     with h5netcdf.File(tmp_path / "s.nc", "r") as f:
         spec = np.asarray(f.variables["spec_spectrum"][...])
     np.testing.assert_allclose(spec[:, 0, 3], res.parameters["a"], rtol=1e-12)
+
+
+def test_ranking_is_independent_of_the_parameters_units():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=300), rng.normal(size=300)
+    y = 2.0 * a + 1.0 * b
+    one = sensitivity_ranking({"a": a, "b": b}, y)
+    # the same model with a in micrometres-as-metres and b in N/m-like magnitudes
+    two = sensitivity_ranking({"a": 1e-6 * a, "b": 1e9 * b}, y)
+    for r1, r2 in zip(one, two):
+        assert r1["parameter"] == r2["parameter"]
+        assert r2["src"] == pytest.approx(r1["src"], rel=1e-9)
+        assert r2["spearman"] == pytest.approx(r1["spearman"], rel=1e-12)
+    assert two[0]["r2"] == pytest.approx(1.0, abs=1e-12)
+    assert two[0]["src"] == pytest.approx(2.0 / math.sqrt(5.0), abs=0.05)
 
 
 @pytest.mark.parametrize("method", ["lhs", "random"])

@@ -202,7 +202,14 @@ def test_sharded_gearbox_sweep_equals_unsharded(tmp_path):
         fixed = dict(sim, stepsize_controller=dfx.ConstantStepSize())
         c = jg.sweep(model, accel_g=acc, devices=2, keep_responses=False, **fixed)
         d = jg.sweep(model, accel_g=acc, keep_responses=False, **fixed)
-        np.savez("sw.npz", **{f"a_{k}": v for k, v in a.summary.items()},
+        k0 = model.bearings[0].k
+        ks = jnp.stack([k0 * f for f in (0.8, 1.0, 1.3)])
+        where = lambda m: m.bearings[0].k
+        e = jg.sweep_parameter(model, where, ks, jg.LevelFlight(10 * jg.G0), **sim)
+        f = jg.sweep_parameter(model, where, ks, jg.LevelFlight(10 * jg.G0), devices=2,
+                               group_size=1, **sim)
+        np.savez("sw.npz", **{f"e_{k}": v for k, v in e.summary.items()},
+                 **{f"f_{k}": v for k, v in f.summary.items()}, **{f"a_{k}": v for k, v in a.summary.items()},
                  **{f"b_{k}": v for k, v in b.summary.items()},
                  **{f"c_{k}": v for k, v in c.summary.items()},
                  **{f"d_{k}": v for k, v in d.summary.items()})
@@ -218,7 +225,11 @@ def test_sharded_gearbox_sweep_equals_unsharded(tmp_path):
     for k in jg.SUMMARY_NAMES:
         scale = np.max(np.abs(z[f"a_{k}"])) + 1e-300
         # same groups on 1 or 2 devices: equal to rounding
-        np.testing.assert_allclose(z[f"b_{k}"], z[f"a_{k}"], rtol=0, atol=1e-9 * scale, err_msg=k)
-        # fixed step: independent of the grouping, so sharded == one batch to rounding
+        np.testing.assert_allclose(z[f"b_{k}"], z[f"a_{k}"], rtol=0, atol=1e-12 * scale, err_msg=k)
+        # fixed step: independent of the grouping, so sharded == one batch to the accumulated
+        # round-off of differently batched products (1e-7, as for the sweep test above)
         scale = np.max(np.abs(z[f"d_{k}"])) + 1e-300
-        np.testing.assert_allclose(z[f"c_{k}"], z[f"d_{k}"], rtol=0, atol=1e-9 * scale, err_msg=k)
+        np.testing.assert_allclose(z[f"c_{k}"], z[f"d_{k}"], rtol=0, atol=1e-7 * scale, err_msg=k)
+        # parameter sweeps: every case has its own step sequence, so any grouping agrees
+        scale = np.max(np.abs(z[f"e_{k}"])) + 1e-300
+        np.testing.assert_allclose(z[f"f_{k}"], z[f"e_{k}"], rtol=0, atol=1e-7 * scale, err_msg=k)
