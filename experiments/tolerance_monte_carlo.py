@@ -90,8 +90,8 @@ def main(n: int = 128, chunk: int = 32, mesh_size_mm: float = 40.0, duration: fl
     text = report(res, metrics)
     head = (f"AGB tolerance Monte Carlo: {n} LHS samples x {len(OVERLOADS_G)} overloads, "
             f"chunks of {chunk}, casing mesh {mesh_size_mm:g} mm, window {duration:g} s after "
-            f"{transient:g} s, {wall:.0f} s wall (this run; 0 if resumed from a finished "
-            f"store)\nDTE fluctuation metric: {dte}\n")
+            f"{transient:g} s, {wall:.0f} s wall for this invocation (build excluded; a finished "
+            f"store is only re-read)\nDTE fluctuation metric: {dte}\n")
     (out / "report.txt").write_text(head + text + "\n")
     return head + text
 
