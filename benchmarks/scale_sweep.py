@@ -13,7 +13,9 @@ Every run uses the AGB case with a coarse casing (`--mesh-size-mm`, default 40) 
 window (`--duration`, `--transient`, default 2 ms each: ~1 mesh period kept) so that a figure
 takes minutes on a 2-core CPU; the compile is done before timing (one warm-up call) and
 1-device and 2-device runs are interleaved (`--repeats`) so a shared machine's load affects
-both alike. Results are printed as one JSON line per figure (and appended to `--log`).
+both alike. With several CPU devices in one process the gearbox groups hold one case each
+(`jaxgear.sweep.gearbox_group_size`), so the 1- and 2-device runs do the same work. Results
+are printed as one JSON line per figure (and appended to `--log`).
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ _SETUP = textwrap.dedent('''
 _DEVICES = textwrap.dedent('''
     n, reps = {cases}, {repeats}
     acc = jnp.linspace(-50.0, 50.0, n)
-    g = n // 2
+    g = 1  # several CPU devices in one process: groups of one case (gearbox_group_size)
     def run(d):
         t = time.perf_counter()
         sw = jg.sweep(model, accel_g=acc, devices=d, group_size=g, keep_responses=False, **SIM)

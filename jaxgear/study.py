@@ -55,7 +55,7 @@ from .sampling import (
     sample,
     sensitivity_ranking,
 )
-from .sweep import sharded_map
+from .sweep import gearbox_group_size, sharded_map
 from .units import G0
 
 __all__ = [
@@ -450,6 +450,8 @@ def study(
         raise ValueError("study: parameters['overload'] - the overload is given by overloads_g")
     man0 = LevelFlight(float(og[0]) * G0)
     setters = _setters(model, man0, list(parameters), where)
+    if not is_fn:
+        group_size = gearbox_group_size(devices, group_size)
     franges = dict(model.ranges) if is_fn else {}
     for name, d in parameters.items():
         rng = franges.get(name, (-math.inf, math.inf, False)) if is_fn else parameter_range(name)

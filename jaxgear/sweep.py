@@ -203,6 +203,32 @@ def sharded_map(
     return jax.tree_util.tree_map(lambda y: y[pos], out)
 
 
+def gearbox_group_size(devices, group_size: int | None) -> int | None:
+    """The group size a gearbox sweep may use on `devices` (checks `group_size`).
+
+    Several CPU devices in one process (`--xla_force_host_platform_device_count`) share the
+    process's intra-op thread pool, and jaxlib's batched LAPACK kernels (the LU of the static
+    equilibrium and of the reduced mass matrix, batched over a group) wait on that pool from
+    inside it: with a group of more than one case they can deadlock (measured with jax 0.10.2:
+    a batched 100 × 100 solve hangs from a batch of 16 per device, or 4 of 300 × 300). There,
+    groups of one case are used (the default) and a larger `group_size` is refused; one process
+    per device (`jax.distributed`, docs/scale-out.md) or GPUs have no such limit.
+
+    **Returns:** `group_size`, or 1 where it was None and the limit applies.
+    """
+    _check_group_size(group_size)
+    mesh = device_mesh(devices)
+    local = [d for d in mesh.devices.reshape(-1) if d.process_index == jax.process_index()]
+    if len(local) > 1 and local[0].platform == "cpu":
+        if group_size is not None and group_size > 1:
+            raise ValueError(
+                f"group_size={group_size}: with {len(local)} CPU devices in one process a group "
+                "of several cases can deadlock jaxlib's batched LAPACK kernels; use "
+                "group_size=1 or one process per device (jax.distributed, docs/scale-out.md)")
+        return 1
+    return group_size
+
+
 def _check_group_size(group_size) -> None:
     if group_size is not None and (isinstance(group_size, bool) or not (
             isinstance(group_size, (int, np.integer)) and group_size >= 1)):
@@ -300,6 +326,7 @@ def sweep(
         return Sweep(overload_g=ax, summary=summ, responses=res if keep_responses else None)
 
     throw = settings.pop("throw", True)
+    group_size = gearbox_group_size(devices, group_size)
     key = _overload_key(maneuvers) if sort_key is None else sort_key
     res, summ = _grouped(_sweep_group, (model, _settings_key(settings)), maneuvers,
                          devices=devices, group_size=group_size, sort_key=key)
@@ -397,6 +424,7 @@ def sweep_parameter(
                      parameter=values, parameter_name=name)
 
     throw = settings.pop("throw", True)
+    group_size = gearbox_group_size(devices, group_size)
     res, summ = _grouped(_parameter_group, (model, where, maneuver, _settings_key(settings)),
                          values, devices=devices, group_size=group_size, sort_key=sort_key)
     if throw:

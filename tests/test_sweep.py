@@ -113,6 +113,12 @@ def test_sharded_groups_equal_single_device_groups(tmp_path):
             sharded_map(toy, batch, shared=shared, devices=5)
         except ValueError as e:
             print("ERR", e)
+        from jaxgear.sweep import gearbox_group_size
+        assert gearbox_group_size(2, None) == 1 and gearbox_group_size(1, 7) == 7
+        try:
+            gearbox_group_size(2, 4)
+        except ValueError as e:
+            print("ERR", e)
     ''')
     r = _run(script, {"XLA_FLAGS": "--xla_force_host_platform_device_count=4"}, tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -128,6 +134,8 @@ def test_sharded_groups_equal_single_device_groups(tmp_path):
     assert steps[0] < steps[-1]
     assert ("ERR devices=5: only 4 device(s) exist (cpu); on a CPU, force more with "
             "XLA_FLAGS=--xla_force_host_platform_device_count=N") in r.stdout
+    # several CPU devices in one process: gearbox groups of one case (batched LAPACK limit)
+    assert "ERR group_size=4: with 2 CPU devices in one process" in r.stdout
 
 
 def _free_port() -> int:
@@ -197,8 +205,9 @@ def test_sharded_gearbox_sweep_equals_unsharded(tmp_path):
         model = jg.build(case)
         sim = dict(duration=0.0015, transient=0.0015, sample_rate=25600.0)
         acc = jnp.array([-20.0, 5.0, 0.0, 30.0, -5.0])
-        a = jg.sweep(model, accel_g=acc, group_size=3, keep_responses=False, **sim)
-        b = jg.sweep(model, accel_g=acc, devices=2, group_size=3, keep_responses=False, **sim)
+        # 2 CPU devices in one process: groups of one case (jaxgear.sweep.gearbox_group_size)
+        a = jg.sweep(model, accel_g=acc, devices=1, group_size=1, keep_responses=False, **sim)
+        b = jg.sweep(model, accel_g=acc, devices=2, keep_responses=False, **sim)
         fixed = dict(sim, stepsize_controller=dfx.ConstantStepSize())
         c = jg.sweep(model, accel_g=acc, devices=2, keep_responses=False, **fixed)
         d = jg.sweep(model, accel_g=acc, keep_responses=False, **fixed)
@@ -206,8 +215,7 @@ def test_sharded_gearbox_sweep_equals_unsharded(tmp_path):
         ks = jnp.stack([k0 * f for f in (0.8, 1.0, 1.3)])
         where = lambda m: m.bearings[0].k
         e = jg.sweep_parameter(model, where, ks, jg.LevelFlight(10 * jg.G0), **sim)
-        f = jg.sweep_parameter(model, where, ks, jg.LevelFlight(10 * jg.G0), devices=2,
-                               group_size=1, **sim)
+        f = jg.sweep_parameter(model, where, ks, jg.LevelFlight(10 * jg.G0), devices=2, **sim)
         np.savez("sw.npz", **{f"e_{k}": v for k, v in e.summary.items()},
                  **{f"f_{k}": v for k, v in f.summary.items()}, **{f"a_{k}": v for k, v in a.summary.items()},
                  **{f"b_{k}": v for k, v in b.summary.items()},
