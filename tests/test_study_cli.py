@@ -25,6 +25,7 @@ chunk_size = 2
 seed = 4
 store = "out.nc"
 metrics = ["bearing1_radial_mean", "dte_mean"]
+spectra = ["dte"]
 duration_s = 0.002
 transient_s = 0.002
 
@@ -111,6 +112,13 @@ def test_cli_study_runs_and_resumes(tmp_path, capsys):
     # the mean bearing load follows the overload (the +50 g and -50 g cases differ)
     b = res.metrics["bearing1_radial_mean"]
     assert np.all(np.isfinite(b)) and np.all(np.abs(b[:, 0] - b[:, 1]) > 1.0)
+    # the DTE amplitude spectra (mean removed, as jaxgear.metrics.amplitude_spectrum): one
+    # per case and overload, non-zero lines above 0 Hz
+    ds = res.to_xarray()
+    spec = ds["dte_spectrum"].values
+    assert spec.shape[:2] == (2, 2) and ds["frequency"].values[0] == 0.0
+    np.testing.assert_allclose(spec[:, :, 1:].max(axis=-1) > 0, True)
+    ds.close()
     before = (tmp_path / "out.nc").read_bytes()
     assert _main(["study", str(f), "--quiet"]) == 0  # finished store: nothing recomputed
     assert (tmp_path / "out.nc").read_bytes() == before
