@@ -67,11 +67,16 @@ _EXPORTS: dict[str, str] = {
     "EnvelopeObjective": ".design",
     "optimize": ".design",
     "enable_compilation_cache": ".io",
+    "study": ".study",
+    "open_study": ".study",
+    "read_spec": ".study",
+    "StudyResult": ".study",
 }
 
 # subpackages and modules reachable as attributes (`jg.cases.agb()`, `jg.metrics`, ...)
 _SUBMODULES = ("cases", "case", "casefile", "metrics", "io", "plot", "units", "solve", "sweep",
-               "gearbox", "maneuver", "bearing", "sensitivity", "design", "substructure", "fe", "gear")
+               "gearbox", "maneuver", "bearing", "sensitivity", "design", "substructure", "fe", "gear",
+               "study", "sampling")
 
 __all__ = [
     "G0",
@@ -103,6 +108,7 @@ __all__ = [
     "RotatingBase",
     "SampleRateWarning",
     "Sensitivities",
+    "StudyResult",
     "Settings",
     "Shaft",
     "ShaftSegment",
@@ -113,11 +119,14 @@ __all__ = [
     "enable_compilation_cache",
     "envelope_sensitivities",
     "load_case",
+    "open_study",
     "optimize",
+    "read_spec",
     "save_case",
     "sensitivities",
     "simulate",
     "static_equilibrium",
+    "study",
     "summarize",
     "sweep",
     "sweep_parameter",
@@ -194,6 +203,10 @@ if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from .solve import Response as Response
     from .solve import simulate as simulate
     from .solve import static_equilibrium as static_equilibrium
+    from .study import StudyResult as StudyResult
+    from .study import open_study as open_study
+    from .study import read_spec as read_spec
+    from .study import study as study
     from .substructure import ReducedSubstructure as ReducedSubstructure
     from .sweep import Sweep as Sweep
     from .sweep import sweep as sweep
