@@ -13,18 +13,25 @@ import sys
 EXIT_OK, EXIT_INPUT, EXIT_SOLVER, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Add the `study` subcommand to an `argparse` subparsers object; returns its parser."""
-    p = subparsers.add_parser(
-        "study", help="run or resume a sampled (Monte Carlo / Latin-hypercube) study",
-        description="Sample the parameters of SPEC.toml, simulate every case at every overload "
-        "chunk by chunk and write the summaries to the store named in the spec (netCDF); an "
-        "interrupted study resumes where it stopped when run again.")
+HELP = "run or resume a sampled (Monte Carlo / Latin-hypercube) study"
+DESCRIPTION = ("Sample the parameters of SPEC.toml, simulate every case at every overload "
+               "chunk by chunk and write the summaries to the store named in the spec (netCDF); "
+               "an interrupted study resumes where it stopped when run again.")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The `study` command's own options (SPEC.toml, --float32)."""
     p.add_argument("spec", metavar="SPEC.toml", help="the study specification")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     p.add_argument("--float32", action="store_true",
                    help="run in float32 (not recommended: see docs/scale-out.md)")
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the `study` subcommand to an `argparse` subparsers object; returns its parser."""
+    p = subparsers.add_parser("study", help=HELP, description=DESCRIPTION)
+    add_arguments(p)
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     p.set_defaults(func=run)
     return p
 

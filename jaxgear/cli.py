@@ -34,6 +34,8 @@ import time
 import warnings
 from collections.abc import Callable
 
+from . import _cli_study
+
 __all__ = [
     "EXIT_INPUT",
     "EXIT_SOLVER",
@@ -620,8 +622,8 @@ def _cmd_cases(args) -> int:
     return 0
 
 
-#: The subcommands, in `--help` order. Feature modules add theirs here, e.g.
-#: `from ._cli_study import STUDY` then `SUBCOMMANDS.append(STUDY)` (wired by the coordinator).
+#: The subcommands, in `--help` order. A feature module provides `add_arguments(parser)` and
+#: `run(args) -> int` (and keeps its heavy imports inside `run`); it is listed here.
 SUBCOMMANDS: list[Subcommand] = [
     Subcommand("run", "simulate one level-flight case",
                "Simulate one level-flight case (an overload along body x, or a load-factor "
@@ -633,6 +635,9 @@ SUBCOMMANDS: list[Subcommand] = [
     Subcommand("cases", "list the built-in cases",
                "List the built-in cases; --save writes them as case files.", _cases_arguments,
                _cmd_cases, parents=("common",), computes=False),
+    # the study sets its own precision (--float32) and imports JAX inside `run`
+    Subcommand("study", _cli_study.HELP, _cli_study.DESCRIPTION, _cli_study.add_arguments,
+               _cli_study.run, parents=("common",), computes=False),
 ]
 
 

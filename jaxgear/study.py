@@ -658,7 +658,8 @@ def read_spec(path: str | os.PathLike) -> StudySpec:
     import tomllib
 
     from . import cases as _cases
-    from .case import UNITS, CaseError, load_case
+    from .case import CaseError
+    from .casefile import UNITS, load_case
     from .sampling import distribution_from_dict
 
     path = pathlib.Path(path)

@@ -364,3 +364,14 @@ def test_lazy_package_exports():
     assert jg.Sweep is importlib.import_module("jaxgear.sweep").Sweep
     with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
         jg.nonsense  # noqa: B018
+
+
+def test_study_subcommand_is_wired(tmp_path, monkeypatch, capsys):
+    """`jaxgear study` reaches the study command: a missing spec is one line, exit 2."""
+    from jaxgear import cli
+
+    monkeypatch.chdir(tmp_path)
+    code = cli.main(["study", "missing.toml"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "missing.toml" in err
+    assert not any(tmp_path.iterdir())
