@@ -115,7 +115,7 @@ def _python(script: str, *args, env_extra=None) -> str:
     env.pop("XLA_FLAGS", None)
     env.update(env_extra or {})
     r = subprocess.run([sys.executable, "-c", script, *args], env=env, capture_output=True,
-                       text=True)
+                       text=True, check=False)
     if r.returncode != 0:
         raise RuntimeError(r.stderr[-3000:])
     return r.stdout
@@ -142,7 +142,7 @@ def main(argv=None) -> None:
     ap.add_argument("--transient", type=float, default=0.002)
     ap.add_argument("--log", type=pathlib.Path, default=None)
     a = ap.parse_args(argv)
-    setup = dict(mesh_size=a.mesh_size_mm, duration=a.duration, transient=a.transient)
+    setup = {"mesh_size": a.mesh_size_mm, "duration": a.duration, "transient": a.transient}
     todo = ["devices", "batch", "memory", "float32"] if a.what == "all" else [a.what]
     stamp = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "cpus": os.cpu_count()}
     _emit(json.dumps({"figure": "run", **stamp, **setup}), a.log)

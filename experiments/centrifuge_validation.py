@@ -206,8 +206,8 @@ def main(
     # bearing force balance along x: Σ F_b,x = Ω² (m R + Σ m x) (centrifugal d'Alembert load)
     m_tot, s_x = shaft_first_moments(case, float(model.mesh.mesh.geometry.a_w))
     omega = np.asarray(speeds) * 2 * math.pi / 60
-    balance = dict(sum_x=R.bearing_loads[..., 0].sum(-1).mean(-1),
-                   centrifugal_x=omega**2 * (m_tot * ARM_RADIUS + s_x), mass=m_tot)
+    balance = {"sum_x": R.bearing_loads[..., 0].sum(-1).mean(-1),
+                   "centrifugal_x": omega**2 * (m_tot * ARM_RADIUS + s_x), "mass": m_tot}
 
     rows = jio.summary_rows(sw.summary, sw.overload_g)
     ds = jio.sweep_to_xarray(sw, case=case)
@@ -221,8 +221,7 @@ def main(
         plt.close(fig)
     with open(out / "lines.csv", "w", encoding="utf-8") as fh:
         fh.write("label,frequency_Hz," + ",".join(f"amp_{x:.1f}g_m_per_s2" for x in g) + "\n")
-        for lab, fl, amp in lines:
-            fh.write(f"{lab},{fl!r}," + ",".join(repr(float(v)) for v in amp) + "\n")
+        fh.writelines(f"{lab},{fl!r}," + ",".join(repr(float(v)) for v in amp) + "\n" for lab, fl, amp in lines)
     paths.append(out / "lines.csv")
 
     top = sorted(lines, key=lambda L: -L[2].max())[:10]
@@ -241,8 +240,8 @@ def main(
     log("bearing x force balance: Σ F_b,x = " + ", ".join(f"{v:.2f}" for v in balance["sum_x"])
         + " N; Ω²(mR + Σmx) = " + ", ".join(f"{v:.2f}" for v in balance["centrifugal_x"]) + " N")
     log(f"wrote {len(paths)} files to {out} (outputs {timings['outputs']:.1f} s)")
-    return dict(case=case, model=model, sweep=sw, lines=lines, spectrum=(f, a), balance=balance,
-                table=table, timings=timings, paths=paths)
+    return {"case": case, "model": model, "sweep": sw, "lines": lines, "spectrum": (f, a), "balance": balance,
+                "table": table, "timings": timings, "paths": paths}
 
 
 def _cli(argv=None):

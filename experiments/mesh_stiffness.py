@@ -27,7 +27,7 @@ from jaxgear.gear.iso6336 import mesh_stiffness_iso
 from jaxgear.gear.stiffness import build_mesh_stiffness, stiffness_fourier
 from jaxgear.units import DEG, MM, UM
 
-STEEL = dict(E1=206e9, nu1=0.3, E2=206e9, nu2=0.3)
+STEEL = {"E1": 206e9, "nu1": 0.3, "E2": 206e9, "nu2": 0.3}
 OUT = os.path.join(os.path.dirname(__file__), "out")
 
 

@@ -363,8 +363,8 @@ def main(
     timings["outputs"] = time.perf_counter() - t0
     log(table)
     log(f"wrote {len(paths)} files to {out} (outputs {timings['outputs']:.1f} s)")
-    return dict(case=case, model=model, sweep=sw, extras=extras, table=table, timings=timings,
-                paths=paths)
+    return {"case": case, "model": model, "sweep": sw, "extras": extras, "table": table, "timings": timings,
+                "paths": paths}
 
 
 def _cli(argv=None):

@@ -102,8 +102,8 @@ class FunctionModel(eqx.Module):
 _RANGES = (  # (regex on the name, low, high, low is open)
     (r"\.k_(radial|axial)$|(^|\.)load_stiffness$|\.density_scale$|\.disk_mass(\[\d+\])?$",
      0.0, math.inf, True),
-    (r"\.k_(tilt|torsion)$|\.c_\w+$|damping_ratio$|\.disk_I[dp](\[\d+\])?$"
-     r"|^mesh\.te_amplitude\d*$|\.b0$|\.amplitudes\[\d+\]$|\.c_m$", 0.0, math.inf, False),
+    ((r"\.k_(tilt|torsion)$|\.c_\w+$|damping_ratio$|\.disk_I[dp](\[\d+\])?$"
+     r"|^mesh\.te_amplitude\d*$|\.b0$|\.amplitudes\[\d+\]$|\.c_m$"), 0.0, math.inf, False),
 )
 
 
@@ -679,7 +679,7 @@ def read_spec(path: str | os.PathLike) -> StudySpec:
         raise ValueError(f"{src}: missing the [study] table")
     bad = set(st) - _SPEC_KEYS
     if bad:
-        raise ValueError(f"{src}: unknown key(s) study.{sorted(bad)[0]}; expected {sorted(_SPEC_KEYS)}")
+        raise ValueError(f"{src}: unknown key(s) study.{min(bad)}; expected {sorted(_SPEC_KEYS)}")
     for key in ("case", "n", "store"):
         if key not in st:
             raise ValueError(f"{src}: study.{key} is required")
@@ -750,7 +750,7 @@ def read_spec(path: str | os.PathLike) -> StudySpec:
             raise ValueError(f"{where} must be a table with a distribution")
         bad = set(table) - _PARAM_KEYS
         if bad:
-            raise ValueError(f"{where}: unknown key {sorted(bad)[0]!r}; expected "
+            raise ValueError(f"{where}: unknown key {min(bad)!r}; expected "
                              f"{sorted(_PARAM_KEYS)}")
         unit = table.get("unit")
         if unit is not None and unit not in UNITS:

@@ -22,6 +22,7 @@ results are gathered on every process.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 
@@ -72,6 +73,11 @@ class Sweep(eqx.Module):
 
 # ------------------------------------------------------------------------ devices and groups
 
+
+
+def _take(x: np.ndarray, index) -> np.ndarray:
+    """`x[index]`: the host callback that hands each device its slice of a replicated array."""
+    return x[index]
 
 def device_mesh(devices: int | Sequence | jax.sharding.Mesh | None, *,
                 where: str = "devices") -> jax.sharding.Mesh:
@@ -197,7 +203,7 @@ def sharded_map(
             lambda x: jax.make_array_from_callback(x.shape, part, lambda i, x=x: x[i]), host)
         sh_dyn = jax.tree_util.tree_map(
             lambda x: jax.make_array_from_callback(
-                x.shape, repl, lambda i, x=np.asarray(x): x[i]), sh_dyn)
+                x.shape, repl, functools.partial(_take, np.asarray(x))), sh_dyn)
     out = _sharded_run(fn, sh_dyn, sh_static, host, static, mesh, per_dev, group_size)
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils

@@ -1,7 +1,6 @@
 """Shared test helpers."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 

@@ -134,7 +134,7 @@ def test_failed_cases_are_recorded_and_do_not_stop_the_others(tmp_path):
 
 
 def test_interrupted_study_resumes_to_the_same_file(tmp_path):
-    kw = dict(n=40, chunk_size=10, overloads_g=[0.5, 1.5], spectra=["spec"], seed=5)
+    kw = {"n": 40, "chunk_size": 10, "overloads_g": [0.5, 1.5], "spectra": ["spec"], "seed": 5}
     study(LINEAR, DISTS, store=tmp_path / "full.nc", **kw)
     seen = []
 

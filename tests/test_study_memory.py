@@ -43,7 +43,7 @@ def _peak_kb(tmp_path, chunks: int) -> int:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     env.pop("XLA_FLAGS", None)
     r = subprocess.run([sys.executable, str(p), str(chunks), str(tmp_path / f"s{chunks}.nc")],
-                       env=env, capture_output=True, text=True, timeout=600)
+                       env=env, capture_output=True, text=True, timeout=600, check=False)
     assert r.returncode == 0, r.stderr[-3000:]
     return int(r.stdout.split("MAXRSS_KB")[1].split()[0])
 

@@ -17,8 +17,8 @@ import pytest
 
 import jaxgear as jg
 
-SIM = dict(duration=0.005, transient=0.005, sample_rate=25600.0,
-           stepsize_controller=dfx.ConstantStepSize())
+SIM = {"duration": 0.005, "transient": 0.005, "sample_rate": 25600.0,
+           "stepsize_controller": dfx.ConstantStepSize()}
 ACCEL_G = (-5.0, 0.0, 5.0)
 
 
@@ -33,7 +33,7 @@ def test_sweep_equals_separate_simulations(model):
     assert set(sw.summary) == set(jg.SUMMARY_NAMES)
     for i, a in enumerate(ACCEL_G):
         res = jg.simulate(model, jg.LevelFlight(a * jg.G0), **SIM)
-        one = jax.tree_util.tree_map(lambda x: x[i], sw.responses)
+        one = jax.tree_util.tree_map(lambda x, i=i: x[i], sw.responses)
         for name in ("q", "qdot", "bearing_loads", "accel_measurement"):
             np.testing.assert_allclose(np.asarray(getattr(one, name)), np.asarray(getattr(res, name)),
                                        rtol=0, atol=1e-7 * float(jnp.max(jnp.abs(getattr(res, name)))))
@@ -93,7 +93,7 @@ def _run(script: str, env_extra: dict, tmp_path, name="script.py", args=()) -> s
     env = {**os.environ, **env_extra,
            "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     return subprocess.run([sys.executable, str(p), *args], env=env, capture_output=True,
-                          text=True, timeout=600, cwd=tmp_path)
+                          text=True, timeout=600, cwd=tmp_path, check=False)
 
 
 def test_sharded_groups_equal_single_device_groups(tmp_path):
@@ -174,7 +174,7 @@ def test_two_process_distributed_run_equals_single_process(tmp_path):
     # the same study on one process with two devices (the same groups on each device)
     single = subprocess.run([sys.executable, str(script), "-1", port], cwd=tmp_path, timeout=600,
                             env={**env, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"},
-                            capture_output=True, text=True)
+                            capture_output=True, text=True, check=False)
     assert single.returncode == 0, single.stderr[-3000:]
     np.testing.assert_allclose(np.load(tmp_path / "y0.npy"), np.load(tmp_path / "y-1.npy"),
                                rtol=1e-13, atol=0)
@@ -224,7 +224,7 @@ def test_sharded_gearbox_sweep_equals_unsharded(tmp_path):
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
            "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     r = subprocess.run([sys.executable, str(p)], cwd=tmp_path, env=env, capture_output=True,
-                       text=True, timeout=1800)
+                       text=True, timeout=1800, check=False)
     assert r.returncode == 0, r.stderr[-3000:]
     z = np.load(tmp_path / "sw.npz")
     for k in jg.SUMMARY_NAMES:

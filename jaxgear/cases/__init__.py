@@ -11,7 +11,7 @@ from ._rig import centrifuge_rig
 
 BUILTIN = {"agb": agb, "centrifuge_rig": centrifuge_rig}
 
-__all__ = ["agb", "centrifuge_rig", "BUILTIN", "get"]
+__all__ = ["BUILTIN", "agb", "centrifuge_rig", "get"]
 
 
 def get(name: str):

@@ -34,15 +34,15 @@ MM = 1e-3
 STEEL = Material("steel AISI 9310 (carburising aerospace gear steel)", 206e9, 0.3, 7850.0)
 ALUMINIUM = Material("aluminium A357-T6 (cast gearbox housings)", 71e9, 0.33, 2680.0)
 
-GEAR = dict(
-    module_n=4.25 * MM,
-    pressure_angle_n=math.radians(25.0),
-    helix_angle=math.radians(15.0),
-    teeth1=23,
-    teeth2=57,
-    face_width1=70 * MM,
-    face_width2=70 * MM,
-)
+GEAR = {
+    "module_n": 4.25 * MM,
+    "pressure_angle_n": math.radians(25.0),
+    "helix_angle": math.radians(15.0),
+    "teeth1": 23,
+    "teeth2": 57,
+    "face_width1": 70 * MM,
+    "face_width2": 70 * MM,
+}
 
 
 def _annulus_disk(name, z, mass, r_out, r_in, width):

@@ -10,6 +10,7 @@ and returns a `jaxgear.substructure.ReducedSubstructure`.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -190,7 +191,7 @@ def shaft_fe(
     pts = np.sort(np.asarray(pts))
 
     z_nodes = [pts[:1]]
-    for a, b in zip(pts[:-1], pts[1:]):
+    for a, b in itertools.pairwise(pts):
         n_sub = max(1, math.ceil((b - a) / h - 1e-9))
         z_nodes.append(np.linspace(a, b, n_sub + 1)[1:])
     z = np.concatenate(z_nodes)

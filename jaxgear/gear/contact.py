@@ -73,7 +73,7 @@ def hertz_line_contact_stress(
     nu1: AnyLike = NU_STEEL,
     E2: AnyLike = E_STEEL,
     nu2: AnyLike = NU_STEEL,
-) -> Float[Array, "..."]:
+) -> Float[Array, ...]:
     r"""Maximum Hertzian pressure of two cylinders in line contact.
 
     $$p_0 = \sqrt{\frac{F_n E^*}{\pi L \rho_{red}}},\qquad

@@ -65,7 +65,7 @@ __all__ = [
 # --------------------------------------------------------------------------------------------
 
 
-def involute(alpha: AnyLike) -> Float[Array, "..."]:
+def involute(alpha: AnyLike) -> Float[Array, ...]:
     r"""Involute function $\operatorname{inv}\alpha = \tan\alpha - \alpha$.
 
     **Arguments:**
@@ -102,7 +102,7 @@ def _inverse_involute_jvp(primals, tangents):
     return alpha, dinv / jnp.tan(alpha) ** 2
 
 
-def inverse_involute(inv: AnyLike) -> Float[Array, "..."]:
+def inverse_involute(inv: AnyLike) -> Float[Array, ...]:
     r"""Inverse of the involute function: $\alpha$ with $\tan\alpha - \alpha = $ `inv`.
 
     Newton iteration (monotone from $(3\,\mathrm{inv})^{1/3}$); the derivative is given
@@ -538,7 +538,7 @@ def backlash_change_linear(
 
 def force_components(
     geom: GearPairGeometry, F_n: AnyLike, a_w: ScalarLike | None = None
-) -> tuple[Float[Array, "..."], Float[Array, "..."], Float[Array, "..."]]:
+) -> tuple[Float[Array, ...], Float[Array, ...], Float[Array, ...]]:
     r"""Tangential, radial and axial components of the normal mesh force (MODEL.md §3.3).
 
     The normal force acts along the flank normal $n$, whose transverse part lies along the

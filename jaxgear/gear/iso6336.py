@@ -240,7 +240,7 @@ def mesh_stiffness_iso(
 # --------------------------------------------------------------------------------------------
 
 
-def tangential_load(geom: GearPairGeometry, T1: AnyLike) -> Float[Array, "..."]:
+def tangential_load(geom: GearPairGeometry, T1: AnyLike) -> Float[Array, ...]:
     r"""Nominal tangential load on the reference circle, $F_t = 2000\,T_1/d_1$ (N·m, mm),
     i.e. $F_t = T_1/r_1$ in SI (ISO 6336-1 §6).
 
@@ -362,7 +362,7 @@ def sigma_H0(
     a_w: ScalarLike | None = None,
     Z_beta: ScalarLike | None = None,
     Z_eps: ScalarLike | None = None,
-) -> Float[Array, "..."]:
+) -> Float[Array, ...]:
     r"""Nominal contact stress at the pitch point (ISO 6336-2 §5, MODEL.md §3.5).
 
     $$\sigma_{H0} = Z_H Z_E Z_\varepsilon Z_\beta\sqrt{\frac{F_t}{d_1 b}\frac{u+1}{u}}$$

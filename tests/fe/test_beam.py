@@ -121,7 +121,7 @@ def test_element_mass_gives_exact_rigid_body_inertia():
 def test_gyroscopic_skew_and_rigid_disk_convention(with_shear):
     """G skew; on rigid tilts it is that of a disk of polar inertia ρJL: G[θx,θy] = +Ip."""
     length, do, di = 0.05, 0.08, 0.03
-    kw = dict(E=E, nu=NU) if with_shear else {}
+    kw = {"E": E, "nu": NU} if with_shear else {}
     G = beam_gyroscopic(length, RHO, do, di, **kw)
     _, _, J = section_properties(do, di)
     np.testing.assert_array_equal(G, -G.T)
@@ -147,20 +147,20 @@ def test_zero_density_gives_zero_inertia():
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        (dict(length=0.0), "length=0.0"),
-        (dict(length=-0.1), "length=-0.1"),
-        (dict(d_outer=0.0), "d_outer=0.0"),
-        (dict(d_outer=-0.02), "d_outer=-0.02"),
-        (dict(d_inner=0.05), "d_inner=0.05 m must be smaller than d_outer=0.04 m"),
-        (dict(d_inner=-0.01), "d_inner=-0.01"),
-        (dict(E=-1.0), "E=-1.0"),
-        (dict(nu=0.5), "nu=0.5"),
-        (dict(rho=-1.0), "rho=-1.0"),
-        (dict(kappa=0.0), "kappa=0.0"),
+        ({"length": 0.0}, "length=0.0"),
+        ({"length": -0.1}, "length=-0.1"),
+        ({"d_outer": 0.0}, "d_outer=0.0"),
+        ({"d_outer": -0.02}, "d_outer=-0.02"),
+        ({"d_inner": 0.05}, "d_inner=0.05 m must be smaller than d_outer=0.04 m"),
+        ({"d_inner": -0.01}, "d_inner=-0.01"),
+        ({"E": -1.0}, "E=-1.0"),
+        ({"nu": 0.5}, "nu=0.5"),
+        ({"rho": -1.0}, "rho=-1.0"),
+        ({"kappa": 0.0}, "kappa=0.0"),
     ],
 )
 def test_bad_input_raises(kwargs, match):
-    args = dict(length=0.1, E=E, nu=NU, rho=RHO, d_outer=0.04, d_inner=0.0, kappa=None)
+    args = {"length": 0.1, "E": E, "nu": NU, "rho": RHO, "d_outer": 0.04, "d_inner": 0.0, "kappa": None}
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         timoshenko_beam(**args)

@@ -24,7 +24,7 @@ def agb():
 
 def rig(**kw):
     return G.gear_pair(
-        **{**dict(m_n=2 * MM, alpha_n=20 * DEG, beta=0.0, z1=17, z2=42, b=10 * MM), **kw}
+        **{"m_n": 2 * MM, "alpha_n": 20 * DEG, "beta": 0.0, "z1": 17, "z2": 42, "b": 10 * MM, **kw}
     )
 
 
@@ -295,7 +295,7 @@ def test_contact_length_under_jit_needs_static_n_pairs():
 
 
 @pytest.mark.parametrize(
-    "kw,msg", [(dict(eps=-1e-6), r"eps=-1e-06 m: the smoothing width"), (dict(n_pairs=0), r"n_pairs=0 must be")]
+    "kw,msg", [({"eps": -1e-6}, r"eps=-1e-06 m: the smoothing width"), ({"n_pairs": 0}, r"n_pairs=0 must be")]
 )
 def test_contact_length_rejects_bad_settings(kw, msg):
     with pytest.raises(ValueError, match=msg):

@@ -19,7 +19,7 @@ def agb():
     return G.gear_pair(m_n=4.25 * MM, alpha_n=25 * DEG, beta=15 * DEG, z1=23, z2=57, b=70 * MM)
 
 
-RIG = dict(m_n=2 * MM, alpha_n=20 * DEG, beta=0.0, z1=17, z2=42, b=10 * MM)
+RIG = {"m_n": 2 * MM, "alpha_n": 20 * DEG, "beta": 0.0, "z1": 17, "z2": 42, "b": 10 * MM}
 
 
 def rig(**kw):
@@ -290,19 +290,19 @@ def test_rejects_centre_distance_without_tip_clearance():
 @pytest.mark.parametrize(
     "kw,msg",
     [
-        (dict(z1=0), r"z1=0 must be an integer"),
-        (dict(z2=-3), r"z2=-3 must be an integer"),
-        (dict(m_n=0.0), r"m_n=0\.0 m: the normal module must be > 0"),
-        (dict(m_n=-2e-3), r"m_n=-0\.002 m"),
-        (dict(alpha_n=20.0), r"alpha_n=20\.0 rad .*must be in \(0, 45 deg\)"),
-        (dict(alpha_n=0.0), r"alpha_n=0\.0 rad"),
-        (dict(beta=50 * DEG), r"beta=0\.87\d* rad \(50 deg\): \|beta\| must be < 45 deg"),
-        (dict(b=0.0), r"b=0\.0 m: the face width must be > 0"),
-        (dict(b=-1e-3), r"b=-0\.001 m"),
-        (dict(ha=0.0), r"ha=0\.0"),
-        (dict(hf=-1.0), r"hf=-1\.0"),
-        (dict(rho_f=-0.1), r"rho_f=-0\.1"),
-        (dict(a_w=-0.1), r"a_w=-0\.1 m"),
+        ({"z1": 0}, r"z1=0 must be an integer"),
+        ({"z2": -3}, r"z2=-3 must be an integer"),
+        ({"m_n": 0.0}, r"m_n=0\.0 m: the normal module must be > 0"),
+        ({"m_n": -2e-3}, r"m_n=-0\.002 m"),
+        ({"alpha_n": 20.0}, r"alpha_n=20\.0 rad .*must be in \(0, 45 deg\)"),
+        ({"alpha_n": 0.0}, r"alpha_n=0\.0 rad"),
+        ({"beta": 50 * DEG}, r"beta=0\.87\d* rad \(50 deg\): \|beta\| must be < 45 deg"),
+        ({"b": 0.0}, r"b=0\.0 m: the face width must be > 0"),
+        ({"b": -1e-3}, r"b=-0\.001 m"),
+        ({"ha": 0.0}, r"ha=0\.0"),
+        ({"hf": -1.0}, r"hf=-1\.0"),
+        ({"rho_f": -0.1}, r"rho_f=-0\.1"),
+        ({"a_w": -0.1}, r"a_w=-0\.1 m"),
     ],
 )
 def test_rejects_bad_inputs(kw, msg):
@@ -325,8 +325,8 @@ def test_valid_pairs_pass_and_check_can_be_skipped():
 
 def test_direct_construction_checks_tooth_numbers():
     f = jnp.asarray
-    fields = {k: f(v) for k, v in dict(m_n=2e-3, alpha_n=0.35, beta=0.0, b=0.01, x1=0.0, x2=0.0,
-                                        ha=1.0, hf=1.25, rho_f=0.38, a_w=0.059).items()}
+    fields = {k: f(v) for k, v in {"m_n": 2e-3, "alpha_n": 0.35, "beta": 0.0, "b": 0.01, "x1": 0.0, "x2": 0.0,
+                                        "ha": 1.0, "hf": 1.25, "rho_f": 0.38, "a_w": 0.059}.items()}
     G.GearPairGeometry(**fields, z1=17, z2=42)
     with pytest.raises(ValueError, match=r"z2=0 must be an integer number of teeth >= 1"):
         G.GearPairGeometry(**fields, z1=17, z2=0)
@@ -357,8 +357,8 @@ def test_tip_and_root_diameters_as_drawn():
 @pytest.mark.parametrize(
     "kw,msg",
     [
-        (dict(d_a1=-1.0), r"d_a1=-1\.0 m: a given tip/root diameter must be > 0"),
-        (dict(d_f2=0.2), r"gear 2: root diameter d_f2=0\.2 m must be smaller than the tip"),
+        ({"d_a1": -1.0}, r"d_a1=-1\.0 m: a given tip/root diameter must be > 0"),
+        ({"d_f2": 0.2}, r"gear 2: root diameter d_f2=0\.2 m must be smaller than the tip"),
     ],
 )
 def test_rejects_bad_diameters(kw, msg):

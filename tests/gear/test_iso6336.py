@@ -87,7 +87,7 @@ def test_single_stiffness_with_profile_shift_and_helix_by_hand():
 # h_fP = 1.4 m_n (C_B = 0.9), the example's tip diameters d_a 159.66 / 872.35 mm; published
 # results: z_n 18.905 / 114.543, c'_th 17.85584, c' 12.37047, c_γα 17.46485,
 # c_γβ 14.84512 N/(mm·µm).
-TR30 = dict(z_n=(18.905, 114.543), c_th=17.85584, c_prime=12.37047, c_ga=17.46485, c_gb=14.84512)
+TR30 = {"z_n": (18.905, 114.543), "c_th": 17.85584, "c_prime": 12.37047, "c_ga": 17.46485, "c_gb": 14.84512}
 
 
 def tr30_example1(**kw):

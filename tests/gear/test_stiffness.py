@@ -21,7 +21,7 @@ from jaxgear.gear.stiffness import (
 )
 
 DEG = math.pi / 180.0
-STEEL = dict(E1=206e9, nu1=0.3, E2=206e9, nu2=0.3)
+STEEL = {"E1": 206e9, "nu1": 0.3, "E2": 206e9, "nu2": 0.3}
 
 
 def rig_geom():
@@ -303,16 +303,16 @@ def test_pairs_sum_to_k_and_kinematics(agb):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        (dict(E1=-1.0), "E1=-1.0"),
-        (dict(E2=0.0), "E2=0.0"),
-        (dict(nu1=0.5), "nu1=0.5"),
-        (dict(nu2=-0.1), "nu2=-0.1"),
-        (dict(n_slices=0), "n_slices=0"),
-        (dict(n_profile=8), "n_profile=8"),
-        (dict(smoothing=0.0), "smoothing=0.0"),
-        (dict(smoothing=1.0), "smoothing=1.0"),
-        (dict(r_int1=0.02), "r_int1=0.02"),
-        (dict(r_int2=-1e-3), "r_int2=-0.001"),
+        ({"E1": -1.0}, "E1=-1.0"),
+        ({"E2": 0.0}, "E2=0.0"),
+        ({"nu1": 0.5}, "nu1=0.5"),
+        ({"nu2": -0.1}, "nu2=-0.1"),
+        ({"n_slices": 0}, "n_slices=0"),
+        ({"n_profile": 8}, "n_profile=8"),
+        ({"smoothing": 0.0}, "smoothing=0.0"),
+        ({"smoothing": 1.0}, "smoothing=1.0"),
+        ({"r_int1": 0.02}, "r_int1=0.02"),
+        ({"r_int2": -1e-3}, "r_int2=-0.001"),
     ],
 )
 def test_bad_input_raises(kwargs, match):
