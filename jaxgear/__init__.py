@@ -24,9 +24,8 @@ from .case import (
     Settings as Settings,
     Shaft as Shaft,
     ShaftSegment as ShaftSegment,
-    load_case as load_case,
-    save_case as save_case,
 )
+from .casefile import load_case as load_case, save_case as save_case
 from .gearbox import Gearbox as Gearbox, build as build
 from .maneuver import (
     AbstractManeuver as AbstractManeuver,

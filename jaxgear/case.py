@@ -1,32 +1,25 @@
 """The case data model: plain, validated, immutable data describing one gearbox.
 
 A :class:`Case` says everything :func:`jaxgear.build` needs: the two gear shafts (stepped
-Timoshenko shafts with disks and condensation nodes), the gear pair, the four bearings, the
-casing, the operating point and the solver/output settings (MODEL.md §1–§8, DESIGN.md).
+Timoshenko shafts with disks and condensation nodes), the gear pair, the bearings, the
+casing, the operating point and the solver/output settings (docs/case-file.md).
 
-Everything in a `Case` is SI (m, kg, s, N, Pa, rad). Case *files* (TOML) use engineering units
-at the edge: each field that has a unit is written with the unit as a key suffix
-(``length_mm = 40.0``, ``speed_rpm = 1500.0``), converted once to SI by :func:`load_case` and
-back by :func:`save_case`. The unit of every field is in its metadata (``unit``), which is also
-what :func:`case_reference` prints, so the file format documentation is generated from the data
-model itself.
+Everything in a `Case` is SI (m, kg, s, N, Pa, rad). Each field that has a unit names it in
+its metadata (``unit``); case *files* (TOML, read and written by :mod:`jaxgear.casefile`)
+write that unit as a key suffix (``length_mm = 40.0``, ``speed_rpm = 1500.0``) and convert at
+the edge. This module does no file I/O.
 
 Validation happens at construction: every class checks its fields in ``__post_init__`` and
-raises ``ValueError`` naming the class, the field, the value and what was expected.
+raises :class:`CaseError` naming the class, the field, the value and what was expected.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import pathlib
-import re
-import tomllib
 from dataclasses import dataclass, field
 from typing import Any, get_args, get_origin, get_type_hints
 
-from . import units as _u
 from .substructure import NODE_KINDS
 
 __all__ = [
@@ -44,38 +37,7 @@ __all__ = [
     "Settings",
     "Case",
     "CaseError",
-    "load_case",
-    "save_case",
-    "case_to_toml",
-    "case_to_dict",
-    "case_from_dict",
-    "case_reference",
 ]
-
-FORMAT_VERSION = 1
-
-# unit name -> factor to SI
-UNITS: dict[str, float] = {
-    "m": 1.0,
-    "mm": _u.MM,
-    "um": _u.UM,
-    "deg": _u.DEG,
-    "rpm": _u.RPM,
-    "kW": _u.KW,
-    "GPa": _u.GPA,
-    "kg": 1.0,
-    "kg_m2": 1.0,
-    "kg_m3": 1.0,
-    "N_per_m": 1.0,
-    "Nm_per_rad": 1.0,
-    "Ns_per_m": 1.0,
-    "Nms_per_rad": 1.0,
-    "Nm": 1.0,
-    "s": 1.0,
-    "Hz": 1.0,
-    "g": _u.G0,
-}
-
 
 class CaseError(ValueError):
     """A case (or case file) is invalid. The message names the field and the value."""
@@ -478,271 +440,3 @@ class Case:
                 s.node(k)
         if isinstance(self.casing, BoxCasing) and len(self.casing.bore_radii) != 4:
             _err(self, "casing.bore_radii", self.casing.bore_radii, "needs 4 radii (one per bearing)")
-
-
-# --------------------------------------------------------------------------------------------
-# TOML I/O
-
-
-def _to_unit(v: float, fac: float) -> float:
-    """`v / fac`, nudged by a few ulps where needed so that `load_case` gets `v` back exactly."""
-    x = v / fac
-    if x * fac == v or not math.isfinite(x):
-        return x
-    for direction in (math.inf, -math.inf):
-        y = x
-        for _ in range(4):
-            y = math.nextafter(y, direction)
-            if y * fac == v:
-                return y
-    return x
-
-
-def _join(where: str, key: str) -> str:
-    return f"{where}.{key}" if where else key
-
-
-def _prefix(where: str) -> str:
-    return f"{where}: " if where else ""
-
-
-def _to_toml_value(obj) -> Any:
-    if dataclasses.is_dataclass(obj):
-        out: dict[str, Any] = {}
-        if isinstance(obj, (BoxCasing, MatrixCasing, MeshCasing)):
-            out["type"] = type(obj).__name__
-        for f in dataclasses.fields(obj):
-            v = getattr(obj, f.name)
-            unit = f.metadata.get("unit")
-            key = f"{f.name}_{unit}" if unit else f.name
-            if unit:
-                fac = UNITS[unit]
-                v = tuple(_to_unit(x, fac) for x in v) if isinstance(v, tuple) else _to_unit(v, fac)
-            out[key] = _to_toml_value(v)
-        return out
-    if isinstance(obj, tuple):
-        return [_to_toml_value(x) for x in obj]
-    return obj
-
-
-def case_to_dict(case: Case) -> dict:
-    """The case as a TOML-ready dict in engineering units (unit-suffixed keys)."""
-    d = _to_toml_value(case)
-    return {"jaxgear_version": FORMAT_VERSION, **d}
-
-
-def _field_key(f) -> str:
-    unit = f.metadata.get("unit")
-    return f"{f.name}_{unit}" if unit else f.name
-
-
-def _unknown_key_message(cls, key: str) -> str | None:
-    """If `key` is a known field written with the wrong (or no) unit suffix, say so."""
-    best = None
-    for f in dataclasses.fields(cls):
-        if key == f.name or key.startswith(f.name + "_"):
-            if best is None or len(f.name) > len(best.name):
-                best = f
-    if best is None or key == _field_key(best):
-        return None
-    unit = best.metadata.get("unit")
-    if unit:
-        return (f"field {best.name!r} is given in {unit}; write it as "
-                f"{_field_key(best)!r} (units: {', '.join(UNITS)})")
-    return f"field {best.name!r} has no unit; write it as {best.name!r}"
-
-
-def _from_dict(cls, data: dict, where: str):
-    if not isinstance(data, dict):
-        raise CaseError(f"{_prefix(where)}expected a table, got {data!r}")
-    hints = get_type_hints(cls)
-    data = dict(data)
-    kwargs = {}
-    data.pop("type", None)
-    for k in data:
-        if not isinstance(k, str) or k in [_field_key(f) for f in dataclasses.fields(cls)]:
-            continue
-        msg = _unknown_key_message(cls, k)
-        if msg is not None:
-            raise CaseError(f"{_join(where, k)}: wrong unit: {msg}")
-    for f in dataclasses.fields(cls):
-        unit = f.metadata.get("unit")
-        key = _field_key(f)
-        if key not in data:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise CaseError(f"{_prefix(where)}missing field {key!r}")
-            continue
-        v = data.pop(key)
-        t = hints[f.name]
-        kwargs[f.name] = _convert(t, v, unit, _join(where, key))
-    if data:
-        known = [_field_key(f) for f in dataclasses.fields(cls)]
-        raise CaseError(f"{_prefix(where)}unknown field(s) {sorted(data)} in {cls.__name__}; "
-                        f"known fields are {known}")
-    try:
-        return cls(**kwargs)
-    except CaseError as e:
-        raise CaseError(f"{_prefix(where)}{e}") from None
-    except TypeError as e:
-        raise CaseError(f"{_prefix(where)}{e}") from None
-
-
-def _convert(t, v, unit, where):
-    origin = get_origin(t)
-    if dataclasses.is_dataclass(t):
-        return _from_dict(t, v, where)
-    if origin is tuple:
-        if not isinstance(v, list):
-            raise CaseError(f"{where} = {v!r}: expected a list")
-        (et, *_) = get_args(t)
-        return tuple(_convert(et, x, unit, f"{where}[{i}]") for i, x in enumerate(v))
-    if t is BoxCasing | MatrixCasing | MeshCasing or str(t).startswith("jaxgear.case.BoxCasing"):
-        if not isinstance(v, dict):
-            raise CaseError(f"{where} = {v!r}: expected a table")
-        kind = v.get("type", "BoxCasing")
-        classes = {c.__name__: c for c in (BoxCasing, MatrixCasing, MeshCasing)}
-        if kind not in classes:
-            raise CaseError(f"{where}.type = {kind!r}: expected one of {sorted(classes)}")
-        return _from_dict(classes[kind], v, where)
-    if t is float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise CaseError(f"{where} = {v!r}: expected a number")
-        return float(v) * (UNITS[unit] if unit else 1.0)
-    if t is int:
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise CaseError(f"{where} = {v!r}: expected an integer")
-        return v
-    if t is str:
-        if not isinstance(v, str):
-            raise CaseError(f"{where} = {v!r}: expected a string")
-        return v
-    return v
-
-
-def case_from_dict(data: dict, where: str = "case") -> Case:
-    """Build a :class:`Case` from a dict in engineering units (the TOML layout).
-
-    Errors name the field by its path in the file (`gear_pair.module_n_mm`), after `where`.
-    """
-    data = dict(data)
-    version = data.pop("jaxgear_version", None)
-    if version is None:
-        raise CaseError(f"{_prefix(where)}missing 'jaxgear_version' stamp "
-                        f"(current: {FORMAT_VERSION})")
-    if version != FORMAT_VERSION:
-        raise CaseError(f"{_prefix(where)}jaxgear_version = {version!r} is not supported "
-                        f"(this jaxgear reads version {FORMAT_VERSION})")
-    try:
-        return _from_dict(Case, data, "")
-    except CaseError as e:
-        if not where:
-            raise
-        raise CaseError(f"{where}: {e}") from None
-
-
-def load_case(path: str | pathlib.Path) -> Case:
-    """Read a case from a TOML file (engineering units at the edge, see :func:`case_reference`).
-
-    Every error is a :class:`CaseError` whose message starts with the file name, then the
-    field path (`path.toml: gear_pair.module_n_mm = 'x': expected a number`).
-    """
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise CaseError(f"{path}: no such case file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise CaseError(f"{path}: malformed TOML: {e}") from None
-    return case_from_dict(data, where=str(path))
-
-
-def case_to_toml(case: Case) -> str:
-    """The case file text of `case` (what :func:`save_case` writes)."""
-    return _toml_dumps(case_to_dict(case))
-
-
-def save_case(case: Case, path: str | pathlib.Path) -> None:
-    """Write `case` as TOML; :func:`load_case` reads it back equal (exactly, float for float)."""
-    pathlib.Path(path).write_text(case_to_toml(case), encoding="utf-8")
-
-
-# A minimal TOML writer for the case layout (tables, arrays of tables, strings, numbers and
-# arrays of them), so that saving needs no dependency beyond the standard library's reader.
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def _toml_key(k: str) -> str:
-    return k if _BARE_KEY.match(k) else _toml_str(k)
-
-
-def _toml_str(s: str) -> str:
-    return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007F")
-
-
-def _toml_scalar(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return _toml_str(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_scalar(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} value {v!r} to TOML")
-
-
-def _is_table_array(v) -> bool:
-    return isinstance(v, list) and len(v) > 0 and all(isinstance(x, dict) for x in v)
-
-
-def _toml_table(d: dict, path: list[str], lines: list[str]) -> None:
-    for k, v in d.items():
-        if not isinstance(v, dict) and not _is_table_array(v):
-            lines.append(f"{_toml_key(k)} = {_toml_scalar(v)}")
-    for k, v in d.items():
-        sub = [*path, _toml_key(k)]
-        if isinstance(v, dict):
-            lines += ["", f"[{'.'.join(sub)}]"]
-            _toml_table(v, sub, lines)
-        elif _is_table_array(v):
-            for item in v:
-                lines += ["", f"[[{'.'.join(sub)}]]"]
-                _toml_table(item, sub, lines)
-
-
-def _toml_dumps(d: dict) -> str:
-    lines: list[str] = []
-    _toml_table(d, [], lines)
-    return "\n".join(lines) + "\n"
-
-
-def case_reference() -> str:
-    """A Markdown reference of every case-file field with its unit and meaning."""
-    lines = ["# Case file reference", "",
-             f"Every case file starts with `jaxgear_version = {FORMAT_VERSION}`. Keys carry their "
-             "unit as a suffix; values are converted to SI on load.", ""]
-    for cls in (Case, Shaft, ShaftSegment, Disk, Node, Material, GearPair, Bearing, BoxCasing,
-                MatrixCasing, MeshCasing, Operating, Settings):
-        lines += [f"## `{cls.__name__}`", "", (cls.__doc__ or "").strip().splitlines()[0], "",
-                  "| key | meaning | default |", "|---|---|---|"]
-        for f in dataclasses.fields(cls):
-            unit = f.metadata.get("unit")
-            key = f"{f.name}_{unit}" if unit else f.name
-            if f.default is not dataclasses.MISSING:
-                dv = f.default
-                if unit and isinstance(dv, float):
-                    dv = dv / UNITS[unit]
-                default = repr(dv)
-            elif f.default_factory is not dataclasses.MISSING:
-                default = "(table)"
-            else:
-                default = "required"
-            lines.append(f"| `{key}` | {f.metadata.get('doc', '')} | {default} |")
-        lines.append("")
-    return "\n".join(lines)

@@ -133,7 +133,8 @@ def _fix_negative_values(argv: list[str]) -> list[str]:
 def _load(spec: str):
     """(case, source label, folder for relative paths)."""
     from . import cases
-    from .case import CaseError, load_case
+    from .case import CaseError
+    from .casefile import load_case
 
     path = pathlib.Path(spec)
     if spec in cases.BUILTIN and not path.is_file():
@@ -372,7 +373,7 @@ def _cmd_sweep(args) -> int:
 
 def _cmd_cases(args) -> int:
     from . import cases
-    from .case import save_case
+    from .casefile import save_case
 
     for name in sorted(cases.BUILTIN):
         c = cases.get(name)

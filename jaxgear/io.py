@@ -164,7 +164,7 @@ def _spectrum(data: np.ndarray, time_axis: int, sample_rate: float) -> tuple[np.
 def _case_attrs(case) -> dict[str, Any]:
     if case is None:
         return {}
-    from .case import case_to_toml
+    from .casefile import case_to_toml
 
     return {"case_name": case.name, "case_toml": case_to_toml(case)}
 

@@ -8,7 +8,8 @@ import tomllib
 import pytest
 
 import jaxgear as jg
-from jaxgear.case import CaseError, case_reference, case_to_toml, load_case, save_case
+from jaxgear.case import CaseError
+from jaxgear.casefile import case_reference, case_to_toml, load_case, save_case
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -47,7 +48,7 @@ def test_example_case_loads():
 
 def test_reference_page_is_current():
     # docs/case-file.md is generated from the data model; regenerate with
-    # python -c "import jaxgear.case as c; open('docs/case-file.md','w').write(c.case_reference())"
+    # python -c "import jaxgear.casefile as c; open('docs/case-file.md','w').write(c.case_reference())"
     assert (ROOT / "docs" / "case-file.md").read_text() == case_reference()
     ref = case_reference()
     for key in ("module_n_mm", "speed_rpm", "power_kW", "k_radial_N_per_m", "mesh_size_mm", "duration_s"):

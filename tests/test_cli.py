@@ -12,7 +12,7 @@ import xarray as xr
 from PIL import Image
 
 import jaxgear as jg
-from jaxgear.case import case_to_toml
+from jaxgear.casefile import case_to_toml
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SHORT = ["--duration", "0.005", "--transient", "0.002", "--mesh-size", "40"]

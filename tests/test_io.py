@@ -22,7 +22,7 @@ def test_response_dataset_layout_and_values():
             assert "units" in ds[name].attrs, name
     assert ds.attrs["case_name"] == "centrifuge_rig"
     assert jg.load_case  # provenance: the attribute is the full case file
-    assert ds.attrs["case_toml"] == jg.case.case_to_toml(case)
+    assert ds.attrs["case_toml"] == jg.casefile.case_to_toml(case)
     assert ds.attrs["jaxgear_version"] == jg.__version__
     # bearing 2 components and angle against the closed form
     b2 = ds.bearing_load.sel(bearing=2).mean("time")
