@@ -11,9 +11,11 @@ from . import cases as cases
 from .bearing import LinearBearing as LinearBearing
 from .case import (
     Bearing as Bearing,
+    BearingSpec as BearingSpec,
     BoxCasing as BoxCasing,
     Case as Case,
     CaseError as CaseError,
+    CasingSpec as CasingSpec,
     Disk as Disk,
     GearPair as GearPair,
     Material as Material,

@@ -16,9 +16,10 @@ raises :class:`CaseError` naming the class, the field, the value and what was ex
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from dataclasses import dataclass, field
-from typing import Any, get_args, get_origin, get_type_hints
+from typing import Any, ClassVar, get_args, get_origin, get_type_hints
 
 from .substructure import NODE_KINDS
 
@@ -29,7 +30,10 @@ __all__ = [
     "Node",
     "Shaft",
     "GearPair",
+    "ElementSpec",
+    "BearingSpec",
     "Bearing",
+    "CasingSpec",
     "BoxCasing",
     "MatrixCasing",
     "MeshCasing",
@@ -91,6 +95,114 @@ def _coerce_floats(obj):
                 f.name,
                 tuple(float(x) if isinstance(x, int) and not isinstance(x, bool) else x for x in v),
             )
+
+
+class ElementSpec:
+    """Base of the case-side element families that a case file selects by ``type = "..."``.
+
+    A *family* (:class:`CasingSpec`, :class:`BearingSpec`, ...) is an abstract subclass that
+    sets `family` (its name in messages) and `default_type` (the type a case file gets when it
+    gives no ``type`` key). A concrete element type is a frozen dataclass below its family
+    that sets the class attribute `type_name` (and, optionally, `type_aliases`: other names
+    accepted on reading). The registry is the class tree itself: :meth:`spec_types` finds
+    every concrete subclass, so an element type defined anywhere (a test file, a user module)
+    is readable from a case file as soon as its class exists. Only concrete types (those that
+    set `type_name` themselves) can be instantiated.
+    """
+
+    family: ClassVar[str] = "element"
+    default_type: ClassVar[str | None] = None
+    type_name: ClassVar[str]
+    type_aliases: ClassVar[tuple[str, ...]] = ()
+
+    def __new__(cls, *args: Any, **kwargs: Any):
+        if "type_name" not in vars(cls):
+            raise TypeError(f"{cls.__name__} is abstract; use one of its types "
+                            f"{sorted(cls.spec_types())}")
+        return super().__new__(cls)
+
+    @classmethod
+    def spec_types(cls) -> dict[str, type]:
+        """The concrete types at or below `cls`, by type name (sorted).
+
+        **Returns:** a new dict ``{type_name: class}``; raises `TypeError` if two classes
+        claim the same name or alias.
+        """
+        out: dict[str, type] = {}
+        claimed: dict[str, type] = {}
+        stack = [cls]
+        while stack:
+            c = stack.pop()
+            stack.extend(c.__subclasses__())
+            if "type_name" in vars(c):
+                for name in (c.type_name, *vars(c).get("type_aliases", ())):
+                    if name in claimed and claimed[name] is not c:
+                        raise TypeError(f"{cls.family} type name {name!r} is claimed by both "
+                                        f"{claimed[name].__qualname__} and {c.__qualname__}")
+                    claimed[name] = c
+                out[c.type_name] = c
+        return dict(sorted(out.items()))
+
+    @classmethod
+    def spec_type(cls, name: str | None = None) -> type:
+        """The concrete type called `name` (a type name or an alias; None: the default type).
+
+        **Arguments:**
+        - `name`: the ``type = "..."`` value of a case file.
+
+        **Returns:** the class. An unknown name raises :class:`CaseError` listing the known
+        names, with a "did you mean" suggestion when one is close.
+        """
+        if name is None:
+            name = cls.default_type
+        types = cls.spec_types()
+        by_name = {n: c for c in types.values() for n in (c.type_name, *c.type_aliases)}
+        if isinstance(name, str) and name in by_name:
+            return by_name[name]
+        known = ", ".join(repr(n) for n in types)
+        msg = f"unknown {cls.family} type {name!r}; known types are {known}"
+        if isinstance(name, str):
+            lower = {n.lower(): n for n in by_name}
+            close = difflib.get_close_matches(name.lower(), list(lower), n=1, cutoff=0.6)
+            if close:
+                msg += f" (did you mean {by_name[lower[close[0]]].type_name!r}?)"
+        raise CaseError(msg)
+
+
+class CasingSpec(ElementSpec):
+    """Abstract casing: what the bearings' outer races sit in (docs/casing.md).
+
+    Concrete types: :class:`BoxCasing` (``"box"``), :class:`MeshCasing` (``"mesh"``),
+    :class:`MatrixCasing` (``"matrix"``).
+    """
+
+    family = "casing"
+    default_type = "box"
+
+    def check_bearings(self, bearings: tuple[BearingSpec, ...]) -> None:
+        """Raise :class:`CaseError` if this casing cannot carry `bearings` (default: any)."""
+
+
+@dataclass(frozen=True)
+class BearingSpec(ElementSpec):
+    """Abstract bearing: joins a shaft journal node to a casing bore node (docs/bearings.md).
+
+    The fields here are common to every bearing type; concrete types add their own.
+    Concrete types: :class:`Bearing` (``"linear"``, the default when ``type`` is absent).
+    """
+
+    family: ClassVar[str] = "bearing"
+    default_type: ClassVar[str | None] = "linear"
+
+    name: str = _f(doc="label")
+    shaft: str = _f(doc="'driving' or 'driven'")
+    shaft_node: str = _f(doc="journal node name on the shaft")
+    casing_node: str = _f(doc="bore node name on the casing")
+
+    def __post_init__(self):
+        if self.shaft not in ("driving", "driven"):
+            _err(self, "shaft", self.shaft, "expected 'driving' or 'driven'")
+
 
 
 @dataclass(frozen=True)
@@ -268,17 +380,15 @@ class GearPair:
 
 
 @dataclass(frozen=True)
-class Bearing:
-    """A rolling bearing joining a shaft journal node to a casing bore node (MODEL.md §4).
+class Bearing(BearingSpec):
+    """A linear bearing (``type = "linear"``): constant 6x6 stiffness and damping (docs/bearings.md).
 
     Stiffness and damping are diagonal in the body frame: radial (x and y), axial (z), tilting
     (θx, θy); θz is free (no torsional stiffness) unless `k_torsion` > 0.
     """
 
-    name: str = _f(doc="label")
-    shaft: str = _f(doc="'driving' or 'driven'")
-    shaft_node: str = _f(doc="journal node name on the shaft")
-    casing_node: str = _f(doc="bore node name on the casing")
+    type_name = "linear"
+
     k_radial: float = _f("N_per_m", "radial stiffness (x and y)")
     k_axial: float = _f("N_per_m", "axial stiffness (z)")
     k_tilt: float = _f("Nm_per_rad", "tilting stiffness (θx and θy)")
@@ -289,15 +399,14 @@ class Bearing:
 
     def __post_init__(self):
         _coerce_floats(self)
+        BearingSpec.__post_init__(self)
         _positive(self, "k_radial", "k_axial")
         _nonneg(self, "k_tilt", "k_torsion", "c_radial", "c_axial", "c_tilt")
-        if self.shaft not in ("driving", "driven"):
-            _err(self, "shaft", self.shaft, "expected 'driving' or 'driven'")
 
 
 @dataclass(frozen=True)
-class BoxCasing:
-    """A parametric hollow box casing meshed with solid elements (MODEL.md §2.2).
+class BoxCasing(CasingSpec):
+    """A parametric hollow box casing meshed with solid elements (``type = "box"``).
 
     The bearing bores sit in the two end walls (normal to z) at the shaft axes; the bore
     centres are taken from the shafts' bearing nodes. Mounting feet on the bottom face are fixed.
@@ -313,6 +422,9 @@ class BoxCasing:
     material: Material = _f(doc="casing material",
                             default_factory=lambda: Material("aluminium", 71e9, 0.33, 2800.0))
     mesh_size: float = _f("mm", "target element size", default=0.02)
+
+    type_name = "box"
+    type_aliases = ("BoxCasing",)
 
     def __post_init__(self):
         _coerce_floats(self)
@@ -331,16 +443,25 @@ class BoxCasing:
         if 2 * self.end_wall >= self.size[2]:
             _err(self, "end_wall", self.end_wall, "must be less than half the box length")
 
+    def check_bearings(self, bearings: tuple[BearingSpec, ...]) -> None:
+        """One bore radius per bearing."""
+        if len(self.bore_radii) != len(bearings):
+            _err(self, "bore_radii", self.bore_radii,
+                 f"needs {len(bearings)} radii (one per bearing)")
+
 
 @dataclass(frozen=True)
-class MatrixCasing:
-    """An already-reduced casing: K and M (Matrix Market) at named 6-DOF nodes."""
+class MatrixCasing(CasingSpec):
+    """An already-reduced casing: K and M (Matrix Market) at named 6-DOF nodes (``type = "matrix"``)."""
 
     K_path: str = _f(doc="Matrix Market file of the reduced stiffness")
     M_path: str = _f(doc="Matrix Market file of the reduced mass")
     node_names: tuple[str, ...] = _f(doc="node names in matrix order")
     node_kinds: tuple[str, ...] = _f(doc="node kinds ('bearing', 'measurement')")
     node_positions: tuple[float, ...] = _f("mm", "node positions, flattened (x, y, z) per node")
+
+    type_name = "matrix"
+    type_aliases = ("MatrixCasing",)
 
     def __post_init__(self):
         _coerce_floats(self)
@@ -354,8 +475,8 @@ class MatrixCasing:
 
 
 @dataclass(frozen=True)
-class MeshCasing:
-    """A user casing mesh (any format meshio reads) with named node sets."""
+class MeshCasing(CasingSpec):
+    """A user casing mesh (any format meshio reads) with named node sets (``type = "mesh"``)."""
 
     path: str = _f(doc="mesh file")
     bore_node_sets: tuple[str, ...] = _f(doc="node-set name per bearing bore, in bearing order")
@@ -363,6 +484,15 @@ class MeshCasing:
     fixed_node_set: str = _f(doc="node set fixed to the airframe (mounting feet)")
     material: Material = _f(doc="casing material",
                             default_factory=lambda: Material("aluminium", 71e9, 0.33, 2800.0))
+
+    type_name = "mesh"
+    type_aliases = ("MeshCasing",)
+
+    def check_bearings(self, bearings: tuple[BearingSpec, ...]) -> None:
+        """One bore node set per bearing."""
+        if len(self.bore_node_sets) != len(bearings):
+            _err(self, "bore_node_sets", self.bore_node_sets,
+                 f"needs {len(bearings)} node sets (one per bearing)")
 
 
 @dataclass(frozen=True)
@@ -418,8 +548,8 @@ class Case:
     driving_shaft: Shaft = _f(doc="driving gear shaft (pinion)")
     driven_shaft: Shaft = _f(doc="driven gear shaft (wheel)")
     gear_pair: GearPair = _f(doc="the gear pair")
-    bearings: tuple[Bearing, ...] = _f(doc="bearings 1..4 (DESIGN.md numbering)")
-    casing: BoxCasing | MatrixCasing | MeshCasing = _f(doc="casing")
+    bearings: tuple[BearingSpec, ...] = _f(doc="bearings 1..4 (DESIGN.md numbering)")
+    casing: CasingSpec = _f(doc="casing")
     operating: Operating = _f(doc="operating point")
     settings: Settings = _f(doc="solver and output settings", default_factory=Settings)
     description: str = _f(doc="free text: where each parameter comes from", default="")
@@ -438,5 +568,7 @@ class Case:
                          (self.driven_shaft, ("gear_mesh", "power_output"))):
             for k in kinds:
                 s.node(k)
-        if isinstance(self.casing, BoxCasing) and len(self.casing.bore_radii) != 4:
-            _err(self, "casing.bore_radii", self.casing.bore_radii, "needs 4 radii (one per bearing)")
+        try:
+            self.casing.check_bearings(self.bearings)
+        except CaseError as e:
+            raise CaseError(f"Case.casing: {e}") from None

@@ -23,15 +23,14 @@ import tomllib
 
 from . import units as _u
 from .case import (
-    Bearing,
-    BoxCasing,
+    BearingSpec,
     Case,
     CaseError,
+    CasingSpec,
     Disk,
+    ElementSpec,
     GearPair,
     Material,
-    MatrixCasing,
-    MeshCasing,
     Node,
     Operating,
     Settings,
@@ -100,8 +99,8 @@ def _prefix(where: str) -> str:
 def _to_toml_value(obj) -> Any:
     if dataclasses.is_dataclass(obj):
         out: dict[str, Any] = {}
-        if isinstance(obj, (BoxCasing, MatrixCasing, MeshCasing)):
-            out["type"] = type(obj).__name__
+        if isinstance(obj, ElementSpec):
+            out["type"] = obj.type_name
         for f in dataclasses.fields(obj):
             v = getattr(obj, f.name)
             unit = f.metadata.get("unit")
@@ -149,7 +148,8 @@ def _from_dict(cls, data: dict, where: str):
     hints = get_type_hints(cls)
     data = dict(data)
     kwargs = {}
-    data.pop("type", None)
+    if issubclass(cls, ElementSpec):
+        data.pop("type", None)
     for k in data:
         if not isinstance(k, str) or k in [_field_key(f) for f in dataclasses.fields(cls)]:
             continue
@@ -178,8 +178,20 @@ def _from_dict(cls, data: dict, where: str):
         raise CaseError(f"{_prefix(where)}{e}") from None
 
 
+def _spec_type(family: type[ElementSpec], v, where: str) -> type:
+    """The concrete element type named by the table's ``type`` key (the family's default if none)."""
+    if not isinstance(v, dict):
+        raise CaseError(f"{where} = {v!r}: expected a table")
+    try:
+        return family.spec_type(v.get("type"))
+    except CaseError as e:
+        raise CaseError(f"{where}.type: {e}") from None
+
+
 def _convert(t, v, unit, where):
     origin = get_origin(t)
+    if isinstance(t, type) and issubclass(t, ElementSpec):
+        return _from_dict(_spec_type(t, v, where), v, where)
     if dataclasses.is_dataclass(t):
         return _from_dict(t, v, where)
     if origin is tuple:
@@ -187,14 +199,6 @@ def _convert(t, v, unit, where):
             raise CaseError(f"{where} = {v!r}: expected a list")
         (et, *_) = get_args(t)
         return tuple(_convert(et, x, unit, f"{where}[{i}]") for i, x in enumerate(v))
-    if t is BoxCasing | MatrixCasing | MeshCasing or str(t).startswith("jaxgear.case.BoxCasing"):
-        if not isinstance(v, dict):
-            raise CaseError(f"{where} = {v!r}: expected a table")
-        kind = v.get("type", "BoxCasing")
-        classes = {c.__name__: c for c in (BoxCasing, MatrixCasing, MeshCasing)}
-        if kind not in classes:
-            raise CaseError(f"{where}.type = {kind!r}: expected one of {sorted(classes)}")
-        return _from_dict(classes[kind], v, where)
     if t is float:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise CaseError(f"{where} = {v!r}: expected a number")
@@ -313,27 +317,51 @@ def _toml_dumps(d: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _reference_table(cls, title: str) -> list[str]:
+    lines = [f"## {title}", "", (cls.__doc__ or "").strip().splitlines()[0], "",
+             "| key | meaning | default |", "|---|---|---|"]
+    if issubclass(cls, ElementSpec):
+        names = ", ".join(f"`{n!r}`".replace("'", '"') for n in (cls.type_name, *cls.type_aliases))
+        default = " (the default)" if cls.type_name == cls.default_type else ""
+        lines.append(f"| `type` | {names}{default} | {'optional' if default else 'required'} |")
+    for f in dataclasses.fields(cls):
+        key = _field_key(f)
+        unit = f.metadata.get("unit")
+        if f.default is not dataclasses.MISSING:
+            dv = f.default
+            if unit and isinstance(dv, float):
+                dv = _to_unit(dv, UNITS[unit])
+            default = repr(dv)
+        elif f.default_factory is not dataclasses.MISSING:
+            default = "(table)"
+        else:
+            default = "required"
+        lines.append(f"| `{key}` | {f.metadata.get('doc', '')} | {default} |")
+    lines.append("")
+    return lines
+
+
 def case_reference() -> str:
-    """A Markdown reference of every case-file field with its unit and meaning."""
+    """A Markdown reference of every case-file field with its unit and meaning.
+
+    **Returns:** the text of docs/case-file.md, generated from the data model: one table per
+    class, and one per registered element type of each family (casing, bearing).
+    """
     lines = ["# Case file reference", "",
-             f"Every case file starts with `jaxgear_version = {FORMAT_VERSION}`. Keys carry their "
-             "unit as a suffix; values are converted to SI on load.", ""]
-    for cls in (Case, Shaft, ShaftSegment, Disk, Node, Material, GearPair, Bearing, BoxCasing,
-                MatrixCasing, MeshCasing, Operating, Settings):
-        lines += [f"## `{cls.__name__}`", "", (cls.__doc__ or "").strip().splitlines()[0], "",
-                  "| key | meaning | default |", "|---|---|---|"]
-        for f in dataclasses.fields(cls):
-            unit = f.metadata.get("unit")
-            key = f"{f.name}_{unit}" if unit else f.name
-            if f.default is not dataclasses.MISSING:
-                dv = f.default
-                if unit and isinstance(dv, float):
-                    dv = dv / UNITS[unit]
-                default = repr(dv)
-            elif f.default_factory is not dataclasses.MISSING:
-                default = "(table)"
-            else:
-                default = "required"
-            lines.append(f"| `{key}` | {f.metadata.get('doc', '')} | {default} |")
-        lines.append("")
+             (f"Every case file starts with `jaxgear_version = {FORMAT_VERSION}`. Keys carry "
+              "their unit as a suffix; values are converted to SI on load."), ""]
+    for cls in (Case, Shaft, ShaftSegment, Disk, Node, Material, GearPair):
+        lines += _reference_table(cls, f"`{cls.__name__}`")
+    for family, title in ((BearingSpec, "[[bearings]]"), (CasingSpec, "[casing]")):
+        types = ", ".join(f'`"{n}"`' for n, c in family.spec_types().items()
+                          if c.__module__.startswith("jaxgear."))
+        lines += [f"## `{title}` types", "",
+                  (f"The `type` key selects the {family.family} type: {types} "
+                   f'(default `"{family.default_type}"`).'), ""]
+        for cls in family.spec_types().values():
+            if not cls.__module__.startswith("jaxgear."):
+                continue  # a type defined outside the package (a test, a user module)
+            lines += _reference_table(cls, f"`{cls.__name__}` (`type = \"{cls.type_name}\"`)")
+    for cls in (Operating, Settings):
+        lines += _reference_table(cls, f"`{cls.__name__}`")
     return "\n".join(lines)

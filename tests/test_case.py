@@ -1,6 +1,7 @@
 """Case data model: TOML round trip of the built-in cases, the example case, and validation."""
 
 import dataclasses
+import gc
 import math
 import pathlib
 import tomllib
@@ -9,7 +10,7 @@ import pytest
 
 import jaxgear as jg
 from jaxgear.case import CaseError
-from jaxgear.casefile import case_reference, case_to_toml, load_case, save_case
+from jaxgear.casefile import case_from_dict, case_reference, case_to_toml, load_case, save_case
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -74,7 +75,9 @@ def _write_modified(tmp_path, old, new):
         ("k_radial_N_per_m = 150000000.0", "k_radial_N_per_m = -1.0", r"bearings\[0\]: Bearing\.k_radial = -1\.0: must be a finite number > 0"),
         ("jaxgear_version = 1", "jaxgear_version = 7", r"jaxgear_version = 7 is not supported"),
         ('name = "centrifuge_rig"', 'name = "centrifuge_rig"\ncolour = "red"', r"unknown field\(s\) \['colour'\] in Case"),
-        ('type = "BoxCasing"', 'type = "Sphere"', r"casing\.type = 'Sphere'"),
+        ('type = "box"', 'type = "Sphere"', r"casing\.type: unknown casing type 'Sphere'; known types are 'box', 'matrix', 'mesh'"),
+        ('type = "box"', 'type = "Box"', r"casing\.type: unknown casing type 'Box'; .* \(did you mean 'box'\?\)$"),
+        ('type = "linear"', 'type = "lineer"', r"bearings\[0\]\.type: unknown bearing type 'lineer'; known types are 'linear' \(did you mean 'linear'\?\)"),
         ("[operating]", "[operating]\nspeed_rpm = 1.0", r"malformed TOML"),
     ],
 )
@@ -95,3 +98,54 @@ def test_missing_field(tmp_path):
     p = _write_modified(tmp_path, "teeth1 = 17\n", "")
     with pytest.raises(CaseError, match=r"gear_pair: missing field 'teeth1'"):
         load_case(p)
+
+
+def test_registry_finds_types_by_subclass_and_rejects_abstract():
+    assert sorted(jg.CasingSpec.spec_types()) == ["box", "matrix", "mesh"]
+    assert jg.BearingSpec.spec_types() == {"linear": jg.Bearing}
+    assert jg.CasingSpec.spec_type("BoxCasing") is jg.BoxCasing  # old names stay valid
+    assert jg.CasingSpec.spec_type(None) is jg.BoxCasing
+    assert jg.BearingSpec.spec_type(None) is jg.Bearing
+    with pytest.raises(TypeError, match="BearingSpec is abstract"):
+        jg.BearingSpec("b", "driving", "n", "n")
+    with pytest.raises(CaseError, match=r"unknown casing type 'mash'; .*did you mean 'mesh'\?"):
+        jg.CasingSpec.spec_type("mash")
+
+
+def _read_with_a_new_casing_type():
+    # a casing type defined here (not in jaxgear): found by subclass traversal, read from TOML
+    @dataclasses.dataclass(frozen=True)
+    class PlateCasing(jg.CasingSpec):
+        thickness: float = dataclasses.field(metadata={"unit": "mm", "doc": "t"}, default=0.005)
+        type_name = "plate"
+
+    data = tomllib.loads(case_to_toml(jg.cases.centrifuge_rig()))
+    data["casing"] = {"type": "plate", "thickness_mm": 7}
+    casing = case_from_dict(data).casing
+    return casing == PlateCasing(thickness=0.007), "plate" in case_reference()
+
+
+def _clash():
+    @dataclasses.dataclass(frozen=True)
+    class Widget(jg.case.ElementSpec):
+        type_name = "w"
+
+    @dataclasses.dataclass(frozen=True)
+    class OtherWidget(Widget):
+        type_name = "v"
+        type_aliases = ("w",)
+
+    try:
+        Widget.spec_types()
+    except TypeError as e:
+        return str(e)
+    return ""
+
+
+def test_new_spec_type_defined_outside_the_package_is_readable():
+    read_back, listed = _read_with_a_new_casing_type()
+    assert read_back
+    assert not listed  # the generated page lists the package's own types only
+    gc.collect()  # the local class is gone again: the registry holds no state of its own
+    assert sorted(jg.CasingSpec.spec_types()) == ["box", "matrix", "mesh"]
+    assert "type name 'w' is claimed by both" in _clash()
