@@ -23,6 +23,7 @@ from .case import (
     MeshCasing as MeshCasing,
     Node as Node,
     Operating as Operating,
+    RigidCasing as RigidCasing,
     Settings as Settings,
     Shaft as Shaft,
     ShaftSegment as ShaftSegment,

@@ -37,6 +37,7 @@ __all__ = [
     "BoxCasing",
     "MatrixCasing",
     "MeshCasing",
+    "RigidCasing",
     "Operating",
     "Settings",
     "Case",
@@ -173,7 +174,7 @@ class CasingSpec(ElementSpec):
     """Abstract casing: what the bearings' outer races sit in (docs/casing.md).
 
     Concrete types: :class:`BoxCasing` (``"box"``), :class:`MeshCasing` (``"mesh"``),
-    :class:`MatrixCasing` (``"matrix"``).
+    :class:`MatrixCasing` (``"matrix"``), :class:`RigidCasing` (``"rigid"``).
     """
 
     family = "casing"
@@ -390,8 +391,8 @@ class Bearing(BearingSpec):
     type_name = "linear"
 
     k_radial: float = _f("N_per_m", "radial stiffness (x and y)")
-    k_axial: float = _f("N_per_m", "axial stiffness (z)")
-    k_tilt: float = _f("Nm_per_rad", "tilting stiffness (θx and θy)")
+    k_axial: float = _f("N_per_m", "axial stiffness (z); 0 = floating bearing")
+    k_tilt: float = _f("Nm_per_rad", "tilting stiffness (θx and θy); 0 = self-aligning")
     k_torsion: float = _f("Nm_per_rad", "torsional stiffness (θz), normally 0", default=0.0)
     c_radial: float = _f("Ns_per_m", "radial damping", default=0.0)
     c_axial: float = _f("Ns_per_m", "axial damping", default=0.0)
@@ -400,8 +401,10 @@ class Bearing(BearingSpec):
     def __post_init__(self):
         _coerce_floats(self)
         BearingSpec.__post_init__(self)
-        _positive(self, "k_radial", "k_axial")
-        _nonneg(self, "k_tilt", "k_torsion", "c_radial", "c_axial", "c_tilt")
+        _positive(self, "k_radial")
+        # k_axial = 0 is a floating bearing (the shaft slides axially in it), k_tilt = 0 a
+        # self-aligning one: the normal locating/floating arrangement.
+        _nonneg(self, "k_axial", "k_tilt", "k_torsion", "c_radial", "c_axial", "c_tilt")
 
 
 @dataclass(frozen=True)
@@ -463,6 +466,13 @@ class MatrixCasing(CasingSpec):
     type_name = "matrix"
     type_aliases = ("MatrixCasing",)
 
+    def check_bearings(self, bearings: tuple[BearingSpec, ...]) -> None:
+        """Every bearing's `casing_node` is one of the matrix nodes."""
+        for b in bearings:
+            if b.casing_node not in self.node_names:
+                _err(self, "node_names", self.node_names,
+                     f"has no node {b.casing_node!r} for bearing {b.name!r}")
+
     def __post_init__(self):
         _coerce_floats(self)
         if len(self.node_kinds) != len(self.node_names):
@@ -493,6 +503,17 @@ class MeshCasing(CasingSpec):
         if len(self.bore_node_sets) != len(bearings):
             _err(self, "bore_node_sets", self.bore_node_sets,
                  f"needs {len(bearings)} node sets (one per bearing)")
+
+
+@dataclass(frozen=True)
+class RigidCasing(CasingSpec):
+    """No casing FE: every bearing joins its shaft to rigid ground (``type = "rigid"``).
+
+    For quick studies of the shafts and the mesh alone. Each bearing's `casing_node` is then
+    only a label; there is no casing measurement point.
+    """
+
+    type_name = "rigid"
 
 
 @dataclass(frozen=True)
@@ -548,7 +569,8 @@ class Case:
     driving_shaft: Shaft = _f(doc="driving gear shaft (pinion)")
     driven_shaft: Shaft = _f(doc="driven gear shaft (wheel)")
     gear_pair: GearPair = _f(doc="the gear pair")
-    bearings: tuple[BearingSpec, ...] = _f(doc="bearings 1..4 (DESIGN.md numbering)")
+    bearings: tuple[BearingSpec, ...] = _f(
+        doc="bearings, any number per shaft; numbered 1, 2, ... in this order in outputs")
     casing: CasingSpec = _f(doc="casing")
     operating: Operating = _f(doc="operating point")
     settings: Settings = _f(doc="solver and output settings", default_factory=Settings)
@@ -557,8 +579,11 @@ class Case:
     def __post_init__(self):
         if isinstance(self.bearings, list):
             object.__setattr__(self, "bearings", tuple(self.bearings))
-        if len(self.bearings) != 4:
-            _err(self, "bearings", len(self.bearings), "exactly 4 bearings are expected")
+        if len(self.bearings) == 0:
+            _err(self, "bearings", self.bearings, "a case needs at least one bearing")
+        names = [b.name for b in self.bearings]
+        if len(set(names)) != len(names):
+            _err(self, "bearings", names, "bearing names must be unique")
         for i, b in enumerate(self.bearings):
             shaft = self.driving_shaft if b.shaft == "driving" else self.driven_shaft
             if b.shaft_node not in [n.name for n in shaft.nodes]:

@@ -101,7 +101,7 @@ def test_missing_field(tmp_path):
 
 
 def test_registry_finds_types_by_subclass_and_rejects_abstract():
-    assert sorted(jg.CasingSpec.spec_types()) == ["box", "matrix", "mesh"]
+    assert sorted(jg.CasingSpec.spec_types()) == ["box", "matrix", "mesh", "rigid"]
     assert jg.BearingSpec.spec_types() == {"linear": jg.Bearing}
     assert jg.CasingSpec.spec_type("BoxCasing") is jg.BoxCasing  # old names stay valid
     assert jg.CasingSpec.spec_type(None) is jg.BoxCasing
@@ -147,5 +147,46 @@ def test_new_spec_type_defined_outside_the_package_is_readable():
     assert read_back
     assert not listed  # the generated page lists the package's own types only
     gc.collect()  # the local class is gone again: the registry holds no state of its own
-    assert sorted(jg.CasingSpec.spec_types()) == ["box", "matrix", "mesh"]
+    assert sorted(jg.CasingSpec.spec_types()) == ["box", "matrix", "mesh", "rigid"]
     assert "type name 'w' is claimed by both" in _clash()
+
+
+def test_floating_bearings_and_rigid_casing_load_from_toml(tmp_path):
+    # the locating/floating arrangement on rigid ground, with a third bearing on the driving
+    # shaft: any number of bearings per shaft, written by hand as a user would
+    text = case_to_toml(jg.cases.centrifuge_rig())
+    data = tomllib.loads(text)
+    b = data["bearings"]
+    b[1]["k_axial_N_per_m"] = 0  # floating
+    b[3]["k_axial_N_per_m"] = 0
+    b[3]["k_tilt_Nm_per_rad"] = 0  # floating and self-aligning
+    del b[0]["type"]  # no type: linear, as in older files
+    b.append({**b[0], "name": "extra"})
+    data["casing"] = {"type": "rigid"}
+    back = case_from_dict(data)
+    assert isinstance(back.casing, jg.RigidCasing)
+    assert [x.k_axial for x in back.bearings][1::2] == [0.0, 0.0]
+    assert back.bearings[3].k_tilt == 0.0
+    assert len(back.bearings) == 5 and type(back.bearings[0]) is jg.Bearing
+    p = tmp_path / "floating.toml"
+    save_case(back, p)
+    assert load_case(p) == back
+    assert '[casing]\ntype = "rigid"\n' in p.read_text()
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (lambda b: b[:0], r"Case\.bearings = \(\): a case needs at least one bearing"),
+        (lambda b: (*b, b[0]), r"Case\.bearings = \[.*\]: bearing names must be unique"),
+        (lambda b: (dataclasses.replace(b[0], k_radial=0.0), *b[1:]),
+         r"Bearing\.k_radial = 0\.0: must be a finite number > 0"),
+        (lambda b: (dataclasses.replace(b[0], k_axial=-1.0), *b[1:]),
+         r"Bearing\.k_axial = -1\.0: must be a finite number >= 0"),
+        (lambda b: b[:3], r"Case\.casing: BoxCasing\.bore_radii = .*: needs 3 radii \(one per bearing\)"),
+    ],
+)
+def test_bearing_set_validation(change, match):
+    case = jg.cases.centrifuge_rig()
+    with pytest.raises(CaseError, match=match):
+        dataclasses.replace(case, bearings=change(case.bearings))
