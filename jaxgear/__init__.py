@@ -8,7 +8,7 @@ The public API (DESIGN.md):
 """
 
 from . import cases as cases
-from .bearing import LinearBearing as LinearBearing
+from .bearing import AbstractBearing as AbstractBearing, LinearBearing as LinearBearing
 from .case import (
     Bearing as Bearing,
     BearingSpec as BearingSpec,
@@ -29,7 +29,8 @@ from .case import (
     ShaftSegment as ShaftSegment,
 )
 from .casefile import load_case as load_case, save_case as save_case
-from .gearbox import Gearbox as Gearbox, build as build
+from ._build import build as build
+from .gearbox import Gearbox as Gearbox
 from .maneuver import (
     AbstractManeuver as AbstractManeuver,
     GeneralManeuver as GeneralManeuver,
@@ -37,6 +38,7 @@ from .maneuver import (
     RotatingBase as RotatingBase,
 )
 from .metrics import SUMMARY_NAMES as SUMMARY_NAMES, summarize as summarize
+from .results import RESULTS as RESULTS, result_message as result_message
 from .solve import Response as Response, simulate as simulate, static_equilibrium as static_equilibrium
 from .substructure import ReducedSubstructure as ReducedSubstructure
 from .sweep import Sweep as Sweep, sweep as sweep, sweep_parameter as sweep_parameter

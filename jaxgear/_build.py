@@ -1,20 +1,42 @@
-"""Build-time assembly: Case -> Gearbox (NumPy/SciPy/scikit-fem; runs once, outside jit)."""
+"""Build-time assembly: Case -> Gearbox (NumPy/SciPy/scikit-fem; runs once, outside jit).
+
+**Float64.** jaxgear computes in double precision (the mesh deflection is ~1e-6 of the
+node coordinates, and the static solve and the fits need the digits). :func:`build` stops with
+one line when JAX runs in float32 (``jax_enable_x64`` off) instead of silently building a
+float32 model: enable it before building, ``jax.config.update("jax_enable_x64", True)`` or
+``JAX_ENABLE_X64=1``. (The `jaxgear` command does it itself.)
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import pathlib
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from .bearing import LinearBearing
-from .case import BoxCasing, Case, CaseError, MatrixCasing, MeshCasing
+from .case import BoxCasing, Case, CaseError, MatrixCasing, MeshCasing, RigidCasing
 from .fe.shaft import condense_shaft, shaft_fe
 from .gear import geometry as geo
 from .gear.contact import default_n_pairs
+from .gear.element import (
+    FittedContactLength,
+    GearMeshElement,
+    GeometricContactLength,
+    SliceContactLength,
+)
 from .gear.mesh import Backlash, HarmonicError, gear_mesh
-from .gearbox import ContactLength, Gearbox, GearMeshElement
+from .gearbox import Gearbox
+
+__all__ = ["build", "ritz_basis", "mesh_flexibility_captured", "DA_MAX_MODULES"]
+
+#: validity half-range of the centre-distance offset, in normal modules: the run-time mesh
+#: stiffness and geometry are fitted over |Δa| ≤ 0.06 m_n (well beyond the static + dynamic
+#: offsets of both built-in cases); a state beyond it is reported by the solve
+DA_MAX_MODULES = 0.06
 
 
 def _shaft_origin(case: Case, which: str) -> tuple[float, float, float]:
@@ -82,6 +104,8 @@ def _build_casing(case: Case, shafts, cache_dir):
     from .fe import casing as fc
 
     c = case.casing
+    if isinstance(c, RigidCasing):
+        return None  # every bearing to rigid ground: no casing DOFs
     names = tuple(b.casing_node for b in case.bearings)
     try:
         if isinstance(c, BoxCasing):
@@ -120,7 +144,7 @@ def _build_casing(case: Case, shafts, cache_dir):
     raise CaseError(f"casing: unsupported casing type {type(c).__name__}")
 
 
-def _build_mesh(case: Case, geom, shafts):
+def _build_mesh(case: Case, geom, shafts, da_max: float):
     from .gear.iso6336 import mesh_stiffness_iso
     from .gear.stiffness import build_mesh_stiffness, fit_error, fit_fourier_stiffness
     from .gear.mesh import HarmonicMeshStiffness
@@ -138,7 +162,7 @@ def _build_mesh(case: Case, geom, shafts):
         )
         # the run-time form: a fitted Fourier × Chebyshev series (see FourierMeshStiffness)
         # (fitted over |Δa| ≤ 0.06 m_n: well beyond the static + dynamic offsets of both cases)
-        stiff = fit_fourier_stiffness(exact, da_max=0.06 * gp.module_n)
+        stiff = fit_fourier_stiffness(exact, da_max=da_max)
         err = fit_error(stiff)
         if err > 1e-3:
             raise CaseError(
@@ -183,13 +207,31 @@ def _build_mesh(case: Case, geom, shafts):
     ), Ip
 
 
-def build_gearbox(case: Case, *, cache_dir=None) -> Gearbox:
+def build(case: Case, *, cache_dir: str | pathlib.Path | None = None) -> Gearbox:
+    """Build the condensed gearbox model of `case` (NumPy/SciPy/scikit-fem, runs once).
+
+    **Arguments:**
+
+    - `case`: a :class:`jaxgear.Case`.
+    - `cache_dir`: where the condensed casing is cached (default `$JAXGEAR_CACHE` or
+      `~/.cache/jaxgear`).
+
+    **Returns:** a :class:`jaxgear.Gearbox` (its `case` field is `case`).
+
+    **Raises:** :class:`jaxgear.CaseError` naming the field and value for a case that cannot
+    be built; `RuntimeError` when JAX runs in float32 (module docstring).
+    """
+    if not jax.config.jax_enable_x64:
+        raise RuntimeError(
+            "jaxgear.build: JAX is in float32 mode; jaxgear needs float64: call "
+            "jax.config.update('jax_enable_x64', True) (or set JAX_ENABLE_X64=1) before building"
+        )
     if not isinstance(case, Case):
         raise CaseError(f"build: expected a jaxgear.Case, got {type(case).__name__}")
     geom = _geometry(case)
     shafts = (_build_shaft(case, "driving"), _build_shaft(case, "driven"))
     casing = _build_casing(case, shafts, cache_dir)
-    subs = (shafts[0], shafts[1], casing)
+    subs = shafts if casing is None else (shafts[0], shafts[1], casing)
     offsets = tuple(int(v) for v in np.cumsum([0] + [s.n_dof for s in subs])[:-1])
 
     def gdofs(sub_i, node):
@@ -199,30 +241,37 @@ def build_gearbox(case: Case, *, cache_dir=None) -> Gearbox:
     bearings = []
     for b in case.bearings:
         si = 0 if b.shaft == "driving" else 1
-        if b.casing_node not in casing.node_names:
+        if casing is None:
+            casing_dofs = None
+        elif b.casing_node not in casing.node_names:
             raise CaseError(f"bearing {b.name!r}: casing has no node {b.casing_node!r}; "
                             f"casing nodes are {casing.node_names}")
-        k = jnp.array([b.k_radial, b.k_radial, b.k_axial, b.k_tilt, b.k_tilt, b.k_torsion])
-        c = jnp.array([b.c_radial, b.c_radial, b.c_axial, b.c_tilt, b.c_tilt, 0.0])
-        bearings.append(LinearBearing(name=b.name, k=k, c=c, shaft_dofs=gdofs(si, b.shaft_node),
-                                      casing_dofs=gdofs(2, b.casing_node)))
+        else:
+            casing_dofs = gdofs(2, b.casing_node)
+        bearings.append(b.element(shaft_dofs=gdofs(si, b.shaft_node), casing_dofs=casing_dofs))
     s1, s2 = case.driving_shaft, case.driven_shaft
     mesh_dofs = gdofs(0, s1.node("gear_mesh").name) + gdofs(1, s2.node("gear_mesh").name)
     input_dofs = gdofs(0, s1.node("power_input").name)
     output_dofs = gdofs(1, s2.node("power_output").name)
-    meas = [n for n, k in zip(casing.node_names, casing.node_kinds) if k == "measurement"]
-    if not meas:
-        raise CaseError("casing: no condensation node of kind 'measurement'")
-    meas_dofs = gdofs(2, meas[0])
+    if casing is None:
+        meas_dofs = None
+    else:
+        meas = [n for n, k in zip(casing.node_names, casing.node_kinds) if k == "measurement"]
+        if not meas:
+            raise CaseError("casing: no condensation node of kind 'measurement'")
+        meas_dofs = gdofs(2, meas[0])
 
-    mesh, Ip = _build_mesh(case, geom, shafts)
-    contact_fit = None
-    exact = getattr(mesh.stiffness, "exact", None)
-    if exact is not None and hasattr(exact, "pairs"):
+    da_max = DA_MAX_MODULES * case.gear_pair.module_n
+    mesh, Ip = _build_mesh(case, geom, shafts, da_max)
+    mat = case.gear_pair.material
+    if case.gear_pair.stiffness_model == "iso6336":
+        contact = GeometricContactLength(geom, default_n_pairs(geom))
+    else:
         from .gear.stiffness import fit_fourier_stiffness
 
-        contact_fit = fit_fourier_stiffness(ContactLength(exact), da_max=0.06 * case.gear_pair.module_n)
-    mat = case.gear_pair.material
+        # the contact length of the sliced model's own contacts, fitted like the stiffness
+        contact = FittedContactLength(fit_fourier_stiffness(
+            SliceContactLength(mesh.stiffness.exact), da_max=da_max))
     op = case.operating
     z1, z2 = case.gear_pair.teeth1, case.gear_pair.teeth2
     omega1 = op.speed
@@ -237,17 +286,17 @@ def build_gearbox(case: Case, *, cache_dir=None) -> Gearbox:
         offsets=offsets,
         bearings=tuple(bearings),
         mesh=GearMeshElement(mesh, E1=jnp.asarray(mat.E), nu1=jnp.asarray(mat.nu),
-                             E2=jnp.asarray(mat.E), nu2=jnp.asarray(mat.nu),
-                             n_pairs=default_n_pairs(geom), contact_fit=contact_fit),
+                             E2=jnp.asarray(mat.E), nu2=jnp.asarray(mat.nu), contact=contact,
+                             da_max=jnp.asarray(da_max)),
         mesh_dofs=mesh_dofs,
         input_dof=input_dofs[5],
         output_dof=output_dofs[5],
         measurement_dofs=meas_dofs,
         node_dofs={"power_input": input_dofs, "power_output": output_dofs},
-        input_torque=jnp.asarray(op.power / omega1),
+        power=jnp.asarray(op.power),
         load_stiffness=jnp.asarray(op.load_stiffness),
         load_damping=jnp.asarray(c_load),
-        spin=jnp.array([omega1, -omega1 * z1 / z2]),
+        teeth=(int(z1), int(z2)),
         modal_damping_ratio=jnp.asarray(st.modal_damping_ratio),
         basis=jnp.zeros((1, 1)),
         basis_omega=jnp.zeros(1),
@@ -256,10 +305,9 @@ def build_gearbox(case: Case, *, cache_dir=None) -> Gearbox:
         f_shaft2=f1 * z1 / z2,
         settings=st,
         name=case.name,
+        case=case,
     )
     basis, omega = ritz_basis(prelim, st.cutoff_frequency)
-    import dataclasses
-
     return dataclasses.replace(prelim, basis=jnp.asarray(basis), basis_omega=jnp.asarray(omega))
 
 

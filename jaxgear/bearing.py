@@ -1,45 +1,122 @@
-"""Bearing elements joining a shaft journal node to a casing bore node (MODEL.md §4).
+"""Bearing elements joining a shaft journal node to a casing bore node or to rigid ground.
 
-The element force is ``F_b = K_b (q_p − q_c) + C_b (q̇_p − q̇_c)`` with 6×6 matrices in the
-body frame. ``F_b`` is the load the shaft puts on the bearing (positive along +x when the
-journal is pushed towards +x relative to the bore): it acts as ``−F_b`` on the journal and
-``+F_b`` on the casing. This is what jaxgear reports as *bearing load*.
+MODEL.md §4. A bearing sees the relative motion of its journal and bore,
+``x = q_p − q_c`` and ``ẋ = q̇_p − q̇_c`` (6 DOFs each, ``ux uy uz θx θy θz``, body frame; with
+rigid ground, ``q_c = 0``), and returns the load ``F_b(x, ẋ, t)`` the shaft puts on the bearing
+(positive along +x when the journal is pushed towards +x relative to the bore). It acts as
+``−F_b`` on the journal and ``+F_b`` on the casing. This is what jaxgear reports as *bearing
+load*.
+
+**The contract** (:class:`AbstractBearing`): a bearing is an equinox Module with the fields
+`name`, `shaft_dofs`, `casing_dofs` (static; `casing_dofs = None` for a bearing to rigid
+ground) and two methods,
+
+- `force(q, qdot, t)`: ``F_b`` for the relative displacement/velocity (shape `(6,)`), N and N·m;
+- `linearise(q0)`: the tangent stiffness and damping ``(K, C)`` (6×6) at the relative
+  displacement `q0`.
+
+The class attribute `linear` (default False) says that `force` *is* its linearisation
+(``F_b = K x + C ẋ`` for every x): the gearbox then folds the bearing into its constant
+operators once and never evaluates `force` during a solve. Every other bearing is folded in
+with its linearisation at ``x = 0`` (which sets the Ritz basis and the start of the Newton
+iteration), and the remainder ``F_b − K x − C ẋ`` is applied by the one loop over nonlinear
+elements that the right-hand side, the static equilibrium and the post-processing share
+(:func:`jaxgear.gearbox.nonlinear_force`).
 """
 
 from __future__ import annotations
 
 import abc
+from typing import ClassVar
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 __all__ = ["AbstractBearing", "LinearBearing", "bearing_load_components"]
 
 
 class AbstractBearing(eqx.Module):
-    """A bearing element between two 6-DOF nodes of the assembled model."""
+    """A bearing element between a shaft node and a casing node (or rigid ground).
+
+    Subclasses give the fields `name` (str, static), `shaft_dofs` (the journal node's 6
+    global DOFs, static) and `casing_dofs` (the bore node's 6 global DOFs, or None for rigid
+    ground, static), and implement :meth:`force` and :meth:`linearise`. See the module
+    docstring for the sign convention.
+    """
 
     name: eqx.AbstractVar[str]
     shaft_dofs: eqx.AbstractVar[tuple[int, ...]]
-    casing_dofs: eqx.AbstractVar[tuple[int, ...]]
+    casing_dofs: eqx.AbstractVar[tuple[int, ...] | None]
+    #: True when `force` equals `K x + C ẋ` of `linearise` everywhere (folded into the
+    #: constant operators; `force` is then never called inside a solve)
+    linear: ClassVar[bool] = False
 
     @abc.abstractmethod
-    def load(self, q: Float[Array, " n"], qdot: Float[Array, " n"]) -> Float[Array, " 6"]:
-        """Bearing load `F_b` (N, N·m) transmitted from the shaft to the casing."""
+    def force(
+        self, q: Float[Array, " 6"], qdot: Float[Array, " 6"], t: Float[ArrayLike, ""]
+    ) -> Float[Array, " 6"]:
+        """Bearing load `F_b` (N, N·m) for the relative journal–bore motion.
+
+        **Arguments:**
+
+        - `q`: relative displacement journal − bore, m and rad, shape `(6,)`.
+        - `qdot`: relative velocity, m/s and rad/s, shape `(6,)`.
+        - `t`: time, s.
+
+        **Returns:** `F_b`, shape `(6,)`.
+        """
+
+    @abc.abstractmethod
+    def linearise(self, q0: Float[Array, " 6"]) -> tuple[Float[Array, "6 6"], Float[Array, "6 6"]]:
+        """Tangent stiffness `∂F_b/∂q` (N/m, N·m/rad) and damping `∂F_b/∂q̇` at `q0`, `(6, 6)` each."""
+
+    @property
+    def dofs(self) -> tuple[int, ...]:
+        """The element's global DOFs: journal, then bore (journal only for rigid ground)."""
+        return self.shaft_dofs + (() if self.casing_dofs is None else self.casing_dofs)
+
+    def relative(self, q: Float[Array, "... n"], qdot: Float[Array, "... n"]):
+        """Relative displacement and velocity journal − bore from global `q`, `qdot`."""
+        ip = np.asarray(self.shaft_dofs)
+        if self.casing_dofs is None:
+            return q[..., ip], qdot[..., ip]
+        ic = np.asarray(self.casing_dofs)
+        return q[..., ip] - q[..., ic], qdot[..., ip] - qdot[..., ic]
+
+    def load(self, q: Float[Array, " n"], qdot: Float[Array, " n"],
+             t: Float[ArrayLike, ""] = 0.0) -> Float[Array, " 6"]:
+        """Bearing load `F_b` (N, N·m) from the global displacements and velocities."""
+        x, xd = self.relative(q, qdot)
+        return self.force(x, xd, t)
+
+
+def _check_diagonal(owner: str, name: str, field_name: str, v) -> None:
+    if isinstance(v, jax.core.Tracer):
+        return  # traced (inside jit/vmap): nothing concrete to check
+    arr = np.asarray(v)
+    if arr.shape != (6,):
+        raise ValueError(f"{owner} {name!r}: {field_name} has shape {arr.shape}, expected (6,)")
+    if np.any(arr < 0) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{owner} {name!r}: {field_name} = {arr.tolist()} must be finite and >= 0")
 
 
 class LinearBearing(AbstractBearing):
     """Linear 6×6 bearing: diagonal radial/axial/tilting stiffness and damping, θz free.
+
+    $F_b = \\mathrm{diag}(k)\\,x + \\mathrm{diag}(c)\\,\\dot x$. Zero entries are allowed: a
+    floating bearing has `k[2] = 0` (no axial stiffness), a bearing without moment stiffness
+    `k[3:5] = 0`.
 
     **Arguments:**
 
     - `name`: label.
     - `k`: stiffness diagonal `(kx, ky, kz, kθx, kθy, kθz)`, N/m and N·m/rad, shape `(6,)`.
     - `c`: damping diagonal, N·s/m and N·m·s/rad, shape `(6,)`.
-    - `shaft_dofs`, `casing_dofs`: global DOF indices of the journal and bore nodes.
+    - `shaft_dofs`, `casing_dofs`: global DOF indices of the journal and bore nodes
+      (`casing_dofs=None`: the bore is rigid ground).
     """
 
     name: str = eqx.field(static=True)
@@ -47,23 +124,12 @@ class LinearBearing(AbstractBearing):
     k: Float[Array, "..."]
     c: Float[Array, "..."]
     shaft_dofs: tuple[int, ...] = eqx.field(static=True)
-    casing_dofs: tuple[int, ...] = eqx.field(static=True)
+    casing_dofs: tuple[int, ...] | None = eqx.field(static=True)
+    linear: ClassVar[bool] = True
 
     def __check_init__(self):
-        for field_name in ("k", "c"):
-            v = getattr(self, field_name)
-            if isinstance(v, jax.core.Tracer):
-                continue  # traced (inside jit/vmap): nothing concrete to check
-            arr = np.asarray(v)
-            if arr.shape != (6,):
-                raise ValueError(
-                    f"LinearBearing {self.name!r}: {field_name} has shape {arr.shape}, expected (6,)"
-                )
-            if np.any(arr < 0) or not np.all(np.isfinite(arr)):
-                raise ValueError(
-                    f"LinearBearing {self.name!r}: {field_name} = {arr.tolist()} "
-                    "must be finite and >= 0"
-                )
+        _check_diagonal("LinearBearing", self.name, "k", self.k)
+        _check_diagonal("LinearBearing", self.name, "c", self.c)
 
     @property
     def K(self) -> Float[Array, "6 6"]:
@@ -73,9 +139,11 @@ class LinearBearing(AbstractBearing):
     def C(self) -> Float[Array, "6 6"]:
         return jnp.diag(self.c)
 
-    def load(self, q, qdot):
-        ip, ic = jnp.asarray(self.shaft_dofs), jnp.asarray(self.casing_dofs)
-        return self.k * (q[..., ip] - q[..., ic]) + self.c * (qdot[..., ip] - qdot[..., ic])
+    def force(self, q, qdot, t=0.0):
+        return self.k * q + self.c * qdot
+
+    def linearise(self, q0):
+        return self.K, self.C
 
 
 def bearing_load_components(F: Float[Array, "... 6"]) -> dict[str, Float[Array, "..."]]:

@@ -204,6 +204,15 @@ class BearingSpec(ElementSpec):
         if self.shaft not in ("driving", "driven"):
             _err(self, "shaft", self.shaft, "expected 'driving' or 'driven'")
 
+    def element(self, *, shaft_dofs: tuple[int, ...], casing_dofs: tuple[int, ...] | None):
+        """The run-time element of this bearing (a `jaxgear.bearing.AbstractBearing`).
+
+        Called by `jaxgear.build` with the global DOFs of the journal node and of the bore
+        node (None: rigid ground). Every concrete bearing type defines it.
+        """
+        raise NotImplementedError(f"{type(self).__name__}: a bearing type must define "
+                                  "element(shaft_dofs=..., casing_dofs=...)")
+
 
 
 @dataclass(frozen=True)
@@ -405,6 +414,18 @@ class Bearing(BearingSpec):
         # k_axial = 0 is a floating bearing (the shaft slides axially in it), k_tilt = 0 a
         # self-aligning one: the normal locating/floating arrangement.
         _nonneg(self, "k_axial", "k_tilt", "k_torsion", "c_radial", "c_axial", "c_tilt")
+
+    def element(self, *, shaft_dofs, casing_dofs):
+        """A :class:`jaxgear.bearing.LinearBearing` with this stiffness and damping."""
+        import jax.numpy as jnp
+
+        from .bearing import LinearBearing
+
+        k = jnp.array([self.k_radial, self.k_radial, self.k_axial, self.k_tilt, self.k_tilt,
+                       self.k_torsion])
+        c = jnp.array([self.c_radial, self.c_radial, self.c_axial, self.c_tilt, self.c_tilt, 0.0])
+        return LinearBearing(name=self.name, k=k, c=c, shaft_dofs=shaft_dofs,
+                             casing_dofs=casing_dofs)
 
 
 @dataclass(frozen=True)

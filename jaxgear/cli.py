@@ -275,7 +275,7 @@ def _build(case, source, stages):
 
     jax.config.update("jax_enable_x64", True)
     from .case import CaseError
-    from .gearbox import build
+    from ._build import build
 
     stages.start(f"building the model of {source}")
     try:

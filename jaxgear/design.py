@@ -33,9 +33,10 @@ import numpy as np
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
+from .gearbox import Gearbox
 from .maneuver import LevelFlight
 from .metrics import SUMMARY_NAMES, summarize
-from .sensitivity import _check_names, gradient_settings, set_parameters
+from .sensitivity import gradient_settings, resolve_parameters, set_parameters
 from .solve import simulate
 from .units import G0
 
@@ -131,7 +132,7 @@ class EnvelopeObjective(eqx.Module):
     baseline: Float[Array, " P"]
     settings: tuple = eqx.field(static=True)
 
-    def __init__(self, model, design: BoundedDesign,
+    def __init__(self, model: Gearbox, design: BoundedDesign,
                  accel_g: Float[ArrayLike, " n"] | Sequence[float], *,
                  metric: str = "dte_rms", temperature: float = 0.05, penalty: float = 0.0,
                  **settings):
@@ -145,7 +146,7 @@ class EnvelopeObjective(eqx.Module):
         accel_g = jnp.atleast_1d(jnp.asarray(accel_g, dtype=float))
         if accel_g.ndim != 1:
             raise ValueError(f"EnvelopeObjective: accel_g must be 1-D, got shape {accel_g.shape}")
-        params = _check_names(design.names, model, LevelFlight(0.0))
+        params = resolve_parameters(design.names, model, LevelFlight(0.0))
         if any(p.name == "overload" for p in params):
             raise ValueError("EnvelopeObjective: 'overload' is the envelope, not a design variable")
         p0 = jnp.stack([jnp.asarray(p.get(model, LevelFlight(0.0)), dtype=float) for p in params])

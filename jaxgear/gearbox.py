@@ -1,17 +1,24 @@
 r"""The assembled gearbox model and its equations of motion (MODEL.md §6, eq. 22).
 
-Global DOFs are the condensed DOFs of the three substructures stacked in the order
-driving shaft, driven shaft, casing (6 per condensation node, `ux uy uz θx θy θz`, plus any
+Global DOFs are the condensed DOFs of the substructures stacked in the order
+driving shaft, driven shaft, casing (no casing DOFs when the bearings sit on rigid ground) (6 per condensation node, `ux uy uz θx θy θz`, plus any
 Craig–Bampton coordinates). In these coordinates
 
 $$M\ddot q + (C_{lin} + Ω_1 G_1 + Ω_2 G_2)\dot q + K_{lin} q
-  = F_{torque} + F_{mesh}(t, q, \dot q) + F_{base}(t, q, \dot q),$$
+  = F_{torque} + F_{mesh}(t, q, \dot q) + F_{nl}(t, q, \dot q) + F_{base}(t, q, \dot q),$$
 
 - `K_lin`, `C_lin`: block-diagonal substructure stiffness plus the bearings of MODEL.md §4
-  (scattered between journal and bore nodes) plus the load coupling (below);
+  (their linearisation, scattered between journal and bore nodes, or onto the journal alone
+  for a bearing to rigid ground) plus the load coupling (below);
 - `F_mesh = −F_n V`: the nonlinear, smoothed mesh force of the gear mesh element at the two
   gear mesh nodes, with the instantaneous centre distance (MODEL.md §3);
-- `F_base`: the non-inertial loads of the maneuver (MODEL.md §5, see `base_loads`).
+- `F_nl`: what the nonlinear bearings add to their linearisation (zero for linear bearings,
+  which are never evaluated inside a solve); the mesh force and `F_nl` are applied by one
+  loop over the nonlinear elements (:func:`nonlinear_force`) that the right-hand side, the
+  static equilibrium and the post-processing share;
+- `F_base`: the non-inertial loads of the maneuver (MODEL.md §5): one affine operator in the
+  node translations and velocities (:class:`BaseLoads`), used in full coordinates by the static
+  equilibrium and projected once onto the Ritz basis for the time integration.
 
 **Drivetrain rotation and torque.** The input torque $T_{in} = P/Ω_{in}$ acts about +z at the
 driving shaft's power input node. The driven machine is modelled as a torsional coupling of
@@ -35,72 +42,100 @@ side (cheap: the mesh touches 12 DOFs).
 
 from __future__ import annotations
 
+import abc
 import dataclasses
+from typing import Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
-from .bearing import LinearBearing
+from .bearing import AbstractBearing
+from .gear.element import GearMeshElement
+from .gear.runtime import RuntimeMesh
 from .maneuver import AbstractManeuver
 from .substructure import ReducedSubstructure
 
-__all__ = ["Gearbox", "build", "base_loads"]
+__all__ = [
+    "Gearbox",
+    "BaseLoads",
+    "base_loads",
+    "AbstractNonlinearElement",
+    "MeshCoupling",
+    "BearingCoupling",
+    "nonlinear_elements",
+    "element_forces",
+    "nonlinear_force",
+    "replace_settings",
+    "skew",
+]
 
 
-def _skew(w: Float[Array, " 3"]) -> Float[Array, "3 3"]:
+def skew(w: Float[Array, " 3"]) -> Float[Array, "3 3"]:
+    """Cross-product matrix `[w]×` (`[w]× v = w × v`)."""
     return jnp.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
 class Gearbox(eqx.Module):
     """The assembled, condensed gearbox (MODEL.md §6).
 
-    Built by :func:`build` from a :class:`jaxgear.Case`. All physical parameters users
-    differentiate with respect to are JAX array leaves: bearing stiffness/damping
-    (`bearings[i].k`, `.c`), disk masses and inertias and the density scale of every
-    substructure (`substructures[i].disk_mass`, ...), the input torque, the load coupling,
-    the modal damping ratio and everything inside the gear mesh element.
+    Built by :func:`jaxgear.build` from a :class:`jaxgear.Case`. All physical parameters users
+    differentiate with respect to are JAX array leaves, each stored once: bearing stiffness and
+    damping (`bearings[i].k`, `.c` for linear bearings), disk masses and inertias and the
+    density scale of every substructure (`substructures[i].disk_mass`, ...), the transmitted
+    power, the load coupling, the modal damping ratio and everything inside the gear mesh
+    element. The input speed is stored once, as the mesh's pinion speed
+    `mesh.mesh.omega1` (:attr:`speed`): the shafts' spin speeds, the input torque P/Ω and the
+    mesh frequency inside the solve follow it, so `eqx.tree_at(lambda m: m.speed, ...)`
+    changes the whole model consistently. (The static `f_mesh`, `f_shaft1`, `f_shaft2` label
+    spectra and set the sampling window; they keep the built speed.)
 
     **Fields:**
 
-    - `substructures`: (driving shaft, driven shaft, casing) `ReducedSubstructure`s.
+    - `substructures`: (driving shaft, driven shaft[, casing]) `ReducedSubstructure`s; no
+      casing substructure when every bearing sits on rigid ground.
     - `offsets`: first global DOF of each substructure.
-    - `bearings`: the four `LinearBearing`s (DESIGN.md numbering 1..4).
-    - `mesh`: the gear mesh element (`jaxgear.gear.mesh.GearMesh`).
+    - `bearings`: the bearing elements (:class:`jaxgear.bearing.AbstractBearing`), in the
+      case's order (DESIGN.md numbering for the built-in cases).
+    - `mesh`: the gear mesh element (:class:`jaxgear.gear.element.GearMeshElement`).
     - `mesh_dofs`: the 12 global DOFs of the two gear mesh nodes (driving, then driven).
     - `input_dof`, `output_dof`: θz DOF of the power input / power output nodes.
-    - `measurement_dofs`: the 6 DOFs of the casing measurement node.
-    - `input_torque`: N·m about +z; `load_stiffness`, `load_damping`: the load coupling.
-    - `spin`: spin speeds of the driving and driven shafts about +z, rad/s, shape `(2,)`.
+    - `measurement_dofs`: the 6 DOFs of the casing measurement node, or None (rigid ground).
+    - `power`: transmitted power, W (input torque `power / speed` about +z).
+    - `load_stiffness`, `load_damping`: the load coupling.
+    - `teeth`: tooth numbers (z1, z2) (the driven shaft spins at `−speed z1/z2`).
     - `modal_damping_ratio`: structural damping ratio of every retained mode.
     - `basis`, `basis_omega`: Ritz basis (n, m) and its nominal circular frequencies (m,).
-    - `f_mesh`, `f_shaft1`, `f_shaft2`: mesh and shaft frequencies, Hz (static, for labels).
+    - `f_mesh`, `f_shaft1`, `f_shaft2`: mesh and shaft frequencies at the built speed, Hz.
     - `settings`: default `simulate` settings (a `jaxgear.case.Settings`).
+    - `case`: the :class:`jaxgear.Case` the model was built from (static; outputs carry its
+      text). A `tree_at` on the model does not change it.
     """
 
     substructures: tuple[ReducedSubstructure, ...]
     offsets: tuple[int, ...] = eqx.field(static=True)
-    bearings: tuple[LinearBearing, ...]
-    mesh: eqx.Module
+    bearings: tuple[AbstractBearing, ...]
+    mesh: GearMeshElement
     mesh_dofs: tuple[int, ...] = eqx.field(static=True)
     input_dof: int = eqx.field(static=True)
     output_dof: int = eqx.field(static=True)
-    measurement_dofs: tuple[int, ...] = eqx.field(static=True)
+    measurement_dofs: tuple[int, ...] | None = eqx.field(static=True)
     node_dofs: dict = eqx.field(static=True)
-    input_torque: Float[Array, ""]
+    power: Float[Array, ""]
     load_stiffness: Float[Array, ""]
     load_damping: Float[Array, ""]
-    spin: Float[Array, " 2"]
+    teeth: tuple[int, int] = eqx.field(static=True)
     modal_damping_ratio: Float[Array, ""]
     basis: Float[Array, "n m"]
     basis_omega: Float[Array, " m"]
     f_mesh: float = eqx.field(static=True)
     f_shaft1: float = eqx.field(static=True)
     f_shaft2: float = eqx.field(static=True)
-    settings: object = eqx.field(static=True)
+    settings: Any = eqx.field(static=True)
     name: str = eqx.field(static=True)
+    case: Any = eqx.field(static=True, default=None)
 
     @property
     def n_dof(self) -> int:
@@ -110,16 +145,37 @@ class Gearbox(eqx.Module):
     def n_modes(self) -> int:
         return self.basis.shape[1]
 
+    @property
+    def speed(self):  # no return annotation: `eqx.tree_at(lambda m: m.speed, ...)` passes a leaf
+        """Input (driving shaft) speed about +z, rad/s, `()` (stored once, in the mesh element)."""
+        return self.mesh.mesh.omega1
+
+    @property
+    def spin(self) -> Float[Array, " 2"]:
+        """Spin speeds of the driving and driven shafts about +z, rad/s."""
+        w = self.speed
+        z1, z2 = self.teeth
+        return jnp.stack([w, -w * z1 / z2])
+
+    @property
+    def input_torque(self) -> Float[Array, ""]:
+        """Input torque P/Ω about +z at the power input node, N·m."""
+        return self.power / self.speed
+
+    @property
+    def shafts(self) -> tuple[ReducedSubstructure, ReducedSubstructure]:
+        return self.substructures[0], self.substructures[1]
+
     # ---------------------------------------------------------------- assembled matrices
     def mass_matrix(self) -> Float[Array, "n n"]:
         """Block-diagonal condensed mass, kg."""
         return jax.scipy.linalg.block_diag(*[s.M for s in self.substructures])
 
     def stiffness_matrix(self) -> Float[Array, "n n"]:
-        """Linear stiffness: substructures + bearings + load coupling (no mesh), N/m."""
+        """Linear stiffness: substructures + bearings (linearised at 0) + load coupling, N/m."""
         K = jax.scipy.linalg.block_diag(*[s.K for s in self.substructures])
         for b in self.bearings:
-            K = _scatter_pair(K, b.K, b.shaft_dofs, b.casing_dofs)
+            K = _scatter_pair(K, b.linearise(jnp.zeros(6))[0], b.shaft_dofs, b.casing_dofs)
         K = K.at[self.output_dof, self.output_dof].add(self.load_stiffness)
         return K
 
@@ -128,11 +184,12 @@ class Gearbox(eqx.Module):
         n = self.n_dof
         C = jnp.zeros((n, n))
         for b in self.bearings:
-            C = _scatter_pair(C, b.C, b.shaft_dofs, b.casing_dofs)
+            C = _scatter_pair(C, b.linearise(jnp.zeros(6))[1], b.shaft_dofs, b.casing_dofs)
         C = C.at[self.output_dof, self.output_dof].add(self.load_damping)
+        spin = self.spin
         for i in range(2):
             s, o = self.substructures[i], self.offsets[i]
-            C = C.at[o : o + s.n_dof, o : o + s.n_dof].add(self.spin[i] * s.G)
+            C = C.at[o : o + s.n_dof, o : o + s.n_dof].add(spin[i] * s.G)
         return C
 
     def body_load_matrix(self) -> Float[Array, "n 6"]:
@@ -142,10 +199,7 @@ class Gearbox(eqx.Module):
         Craig–Bampton, and it includes the disks' rotary inertia under angular base
         acceleration); for a grounded one (the casing) the stored `Tᵀ M R_full`.
         """
-        return jnp.concatenate(
-            [s.L if s.grounded else s.M @ _rigid_body_vectors(s) for s in self.substructures],
-            axis=0,
-        )
+        return jnp.concatenate([s.body_load for s in self.substructures], axis=0)
 
     def torque_vector(self) -> Float[Array, " n"]:
         return jnp.zeros(self.n_dof).at[self.input_dof].set(self.input_torque)
@@ -159,201 +213,251 @@ class Gearbox(eqx.Module):
             pos.append(s.node_positions)
         return np.array(idx), jnp.concatenate(pos, axis=0)
 
-
-def _rigid_body_vectors(s: ReducedSubstructure) -> Float[Array, "n 6"]:
-    """Rigid-body vectors of a substructure's DOFs about the body origin (modal rows zero)."""
-    blocks = []
-    for p in s.node_positions:
-        top = jnp.concatenate([jnp.eye(3), -_skew(p)], axis=1)  # u = a + ω × p = a − p× ω
-        bot = jnp.concatenate([jnp.zeros((3, 3)), jnp.eye(3)], axis=1)
-        blocks += [top, bot]
-    R = jnp.concatenate(blocks, axis=0)
-    return jnp.concatenate([R, jnp.zeros((s.n_modes, 6))], axis=0)
+    def base_loads(self) -> BaseLoads:
+        """The base-load operator of this model in full coordinates (:class:`BaseLoads`)."""
+        idx, pos = self.translational_positions()
+        Grot = jnp.zeros((self.n_dof, 3))
+        spin = self.spin
+        for i in range(2):
+            s, o = self.substructures[i], self.offsets[i]
+            # the rigid rotation of the whole shaft at Ω (node translations −p×Ω included, so
+            # the condensed shape is a rigid rotation inside the elements too)
+            Grot = Grot.at[o : o + s.n_dof].add(-spin[i] * (s.G @ s.R[:, 3:6]))
+        return BaseLoads(L=self.body_load_matrix(), MP=self.mass_matrix()[:, idx.reshape(-1)],
+                         G=Grot, pos=pos, idx=tuple(int(i) for i in idx.reshape(-1)))
 
 
 def _scatter_pair(A, k6, ip, ic):
-    ip, ic = np.asarray(ip), np.asarray(ic)
+    ip = np.asarray(ip)
     A = A.at[np.ix_(ip, ip)].add(k6)
+    if ic is None:  # bearing to rigid ground: the journal only
+        return A
+    ic = np.asarray(ic)
     A = A.at[np.ix_(ic, ic)].add(k6)
     A = A.at[np.ix_(ip, ic)].add(-k6)
     A = A.at[np.ix_(ic, ip)].add(-k6)
     return A
 
 
+# ------------------------------------------------------------------------------ base loads
+
+
+class BaseLoads(eqx.Module):
+    r"""The non-inertial (d'Alembert) loads of the base motion as one affine operator (MODEL.md §5).
+
+    $$F = -L\,[a_{eff};\ \dot Ω] - MP\,\mathrm{vec}\big(x_o (ΩΩ)^T + u A^T + 2\dot u W^T\big)
+          + G\,Ω,\qquad W = [Ω]_×,\ A = W^2 + [\dot Ω]_×,$$
+
+    - the translational and Euler loads of the rigid base (`L`, exact with consistent mass);
+    - the centripetal load of the undeformed node positions `x_o` (`pos`) and the u-dependent
+      centripetal/Euler stiffness and Coriolis terms, applied through the condensed mass to
+      the node translations `u` (`MP`: the mass columns of the node translational DOFs). These
+      use the condensed mass at the condensation nodes, an approximation for the
+      *position-dependent* part of the field (the uniform part, e.g. Ω²R on a centrifuge arm,
+      is exact through `L`);
+    - the gyroscopic moments of the spinning shafts on the rotating base (`G` =
+      $-\sum_k Ω_k G_k R_{rot}$): the node angular velocity contains Ω, so the gyroscopic term
+      $Ω_k G_k \dot q$ contributes $Ω_k G_k R_{rot} Ω$. With the G sign convention of
+      `jaxgear.fe.beam` this gives the moment $dH/dt = Ω × (I_p Ω_k \hat z)$.
+
+    The same operator serves the static equilibrium (full coordinates,
+    :meth:`Gearbox.base_loads`) and the time integration (:meth:`project`: the rows
+    premultiplied once by $(Φ^TMΦ)^{-1}Φ^T$). With Ω = 0 and Ω̇ = 0 every rotating-frame
+    term is exactly zero (and skipped for maneuvers that never rotate).
+
+    **Fields:** `L` (r, 6), `MP` (r, 3k), `G` (r, 3), `pos` (k, 3) node positions, m, and
+    `idx` (static) the global indices of the node translations, row-major (k·3,).
+    """
+
+    L: Float[Array, "r 6"]
+    MP: Float[Array, "r k3"]
+    G: Float[Array, "r 3"]
+    pos: Float[Array, "k 3"]
+    idx: tuple[int, ...] = eqx.field(static=True)
+
+    def project(self, left: Float[Array, "m r"]) -> BaseLoads:
+        """The operator with its rows premultiplied by `left` (e.g. $(Φ^TMΦ)^{-1}Φ^T$)."""
+        return BaseLoads(L=left @ self.L, MP=left @ self.MP, G=left @ self.G, pos=self.pos,
+                         idx=self.idx)
+
+    def __call__(
+        self,
+        maneuver: AbstractManeuver,
+        t: Float[ArrayLike, ""],
+        u: Float[Array, " k3"],
+        udot: Float[Array, " k3"],
+    ) -> Float[Array, " r"]:
+        """The load at time `t` for node translations `u` and velocities `udot` (flat, (k·3,))."""
+        wd = maneuver.omega_dot(t)
+        F = -self.L @ jnp.concatenate([maneuver.a_eff(t), wd])
+        if maneuver.rotating:  # level flight: every rotating-frame term is zero (skipped)
+            w = maneuver.omega(t)
+            F = F - self.MP @ self._field(w, wd, u, udot) + self.G @ w
+        return F
+
+    def _field(self, w, wd, u, udot):
+        W = skew(w)
+        A = W @ W + skew(wd)
+        k = self.pos.shape[0]
+        return (self.pos @ (W @ W).T + u.reshape(k, 3) @ A.T
+                + 2.0 * udot.reshape(k, 3) @ W.T).reshape(-1)
+
+    def affine(
+        self, maneuver: AbstractManeuver, t: Float[ArrayLike, ""], u0: Float[Array, " k3"],
+        P: Float[Array, "k3 m"],
+    ) -> tuple[Float[Array, " r"], Float[Array, "r m"], Float[Array, "r m"]]:
+        """`(f0, B, Bd)` with `F(u0 + P η, P η̇) = f0 + B η + Bd η̇` at time `t`.
+
+        Used to fold a steady maneuver (constant a_eff, Ω, Ω̇) into constant operators once.
+        """
+        wd = maneuver.omega_dot(t)
+        w = maneuver.omega(t)
+        f0 = self(maneuver, t, u0, jnp.zeros_like(u0))
+        W = skew(w)
+        A = W @ W + skew(wd)
+        k = self.pos.shape[0]
+        # vec(u Aᵀ) = (I ⊗ A) vec(u), row-major
+        B = -self.MP @ (jnp.kron(jnp.eye(k), A) @ P)
+        Bd = -self.MP @ (2.0 * jnp.kron(jnp.eye(k), W) @ P)
+        return f0, B, Bd
+
+
 def base_loads(
     model: Gearbox,
     maneuver: AbstractManeuver,
-    t: Float[Array, ""],
+    t: Float[ArrayLike, ""],
     q: Float[Array, " n"],
     qdot: Float[Array, " n"],
 ) -> Float[Array, " n"]:
-    r"""Non-inertial (d'Alembert) loads of the base motion, in the body frame (MODEL.md §5).
+    """Non-inertial loads of the base motion in full coordinates (:class:`BaseLoads`), shape `(n,)`."""
+    op = model.base_loads()
+    idx = np.asarray(op.idx)
+    return op(maneuver, t, q[idx], qdot[idx])
 
-    $$F = -L\,[a_{eff};\ \dot Ω] - M P\,(Ω×Ω×x_o) - M P\,(\dot Ω× + Ω×Ω×)\,u - 2 M P\,Ω×\dot u
-          - \sum_k Ω_k G_k R_{rot} Ω$$
 
-    - the translational and Euler loads of the rigid base (`L`, exact with consistent mass);
-    - the centripetal load of the undeformed node positions `x_o` and the u-dependent
-      centripetal/Euler stiffness and Coriolis terms, applied through the condensed mass to the
-      node translations (`P`: node translational DOFs). These use the condensed mass at the
-      condensation nodes, an approximation for the *position-dependent* part of the field
-      (the uniform part, e.g. Ω²R on a centrifuge arm, is exact through `L`);
-    - the gyroscopic moments of the spinning shafts on the rotating base: the node angular
-      velocity contains Ω, so the gyroscopic term $Ω_k G_k \dot q$ contributes
-      $Ω_k G_k R_{rot} Ω$ (R_rot: rotational DOFs of each node set to Ω). With the G sign
-      convention of `jaxgear.fe.beam` this gives the moment $dH/dt = Ω × (I_p Ω_k \hat z)$.
+# ----------------------------------------------------------------- nonlinear elements
 
-    With Ω = 0 and Ω̇ = 0 every rotating-frame term is exactly zero.
 
-    **Returns:** generalised load, shape `(n,)`.
+class AbstractNonlinearElement(eqx.Module):
+    """A nonlinear element of the assembled model on a set of global DOFs.
+
+    `generalized_force` is what the element adds to the linear operators at time `t` (its
+    linear part, if any, is already folded in); `static_force` the same under the mean
+    (static) conditions. The one loop :func:`element_forces` evaluates every element for the
+    right-hand side, the static equilibrium and the post-processing.
     """
-    a_eff = maneuver.a_eff(t)
-    w = maneuver.omega(t)
-    wd = maneuver.omega_dot(t)
-    L = model.body_load_matrix()
-    F = -L @ jnp.concatenate([a_eff, wd])
-    idx, pos = model.translational_positions()
-    M = model.mass_matrix()
-    W = _skew(w)
-    A = W @ W + _skew(wd)
-    u = q[idx]  # (k, 3)
-    udot = qdot[idx]
-    field = pos @ (W @ W).T + u @ A.T + 2.0 * udot @ W.T  # (k, 3) accelerations
-    acc = jnp.zeros(model.n_dof).at[idx.reshape(-1)].set(field.reshape(-1))
-    F = F - M @ acc
-    # gyroscopic moments from the base rotation
-    for i in range(2):
-        s, o = model.substructures[i], model.offsets[i]
-        # the rigid rotation of the whole shaft at Ω (node translations −p×Ω included, so the
-        # condensed shape is a rigid rotation inside the elements too)
-        rot = _rigid_body_vectors(s)[:, 3:6] @ w
-        F = F.at[o : o + s.n_dof].add(-model.spin[i] * (s.G @ rot))
-    return F
+
+    dofs: eqx.AbstractVar[tuple[int, ...]]
+
+    @abc.abstractmethod
+    def generalized_force(self, t, q, qdot, ramp) -> Float[Array, " d"]:
+        """Generalised force on `dofs` at time `t` (ramp: start-up factor of the excitation)."""
+
+    @abc.abstractmethod
+    def static_force(self, q) -> Float[Array, " d"]:
+        """Generalised force on `dofs` under the mean loads (static equilibrium)."""
 
 
-# ------------------------------------------------------------------------------------ build
+class MeshCoupling(AbstractNonlinearElement):
+    """The gear mesh on its 12 DOFs: `force_model` for the dynamics (the run-time form inside a
+    solve), the element's mean force for the statics."""
+
+    element: GearMeshElement
+    force_model: RuntimeMesh | GearMeshElement
+    dofs: tuple[int, ...] = eqx.field(static=True)
+
+    def generalized_force(self, t, q, qdot, ramp):
+        return self.force_model.generalized_force(t, q, qdot, ramp)
+
+    def static_force(self, q):
+        return self.element.static_force(q)
 
 
-def build(case, *, cache_dir=None) -> Gearbox:
-    """Build the condensed gearbox model of `case` (NumPy/SciPy/scikit-fem, runs once).
+class BearingCoupling(AbstractNonlinearElement):
+    """A nonlinear bearing: its force minus the linearisation `(K0, C0)` folded into K and C."""
+
+    bearing: AbstractBearing
+    K0: Float[Array, "6 6"]
+    C0: Float[Array, "6 6"]
+    dofs: tuple[int, ...] = eqx.field(static=True)
+
+    def _split(self, q):
+        return q[:6] - q[6:] if self.bearing.casing_dofs is not None else q
+
+    def _on_dofs(self, R):
+        return jnp.concatenate([-R, R]) if self.bearing.casing_dofs is not None else -R
+
+    def generalized_force(self, t, q, qdot, ramp):
+        x, xd = self._split(q), self._split(qdot)
+        return self._on_dofs(self.bearing.force(x, xd, t) - self.K0 @ x - self.C0 @ xd)
+
+    def static_force(self, q):
+        x = self._split(q)
+        return self._on_dofs(self.bearing.force(x, jnp.zeros_like(x), 0.0) - self.K0 @ x)
+
+
+def nonlinear_elements(model: Gearbox, *, runtime: bool = False) -> tuple[AbstractNonlinearElement, ...]:
+    """The model's nonlinear elements: the mesh, then every bearing that is not `linear`.
 
     **Arguments:**
 
-    - `case`: a :class:`jaxgear.Case`.
-    - `cache_dir`: where the condensed casing is cached (default `$JAXGEAR_CACHE` or
-      `~/.cache/jaxgear`).
-
-    **Returns:** a :class:`Gearbox`.
+    - `model`: the gearbox.
+    - `runtime`: use the run-time form of the mesh force (:class:`RuntimeMesh`, fitted here:
+      call once per solve) instead of the reference `GearMesh.force`.
     """
-    from ._build import build_gearbox
+    force_model = model.mesh.runtime() if runtime else model.mesh
+    out: list[AbstractNonlinearElement] = [MeshCoupling(element=model.mesh, force_model=force_model,
+                                                         dofs=model.mesh_dofs)]
+    z = jnp.zeros(6)
+    for b in model.bearings:
+        if not b.linear:
+            K0, C0 = b.linearise(z)
+            out.append(BearingCoupling(bearing=b, K0=K0, C0=C0, dofs=b.dofs))
+    return tuple(out)
 
-    return build_gearbox(case, cache_dir=cache_dir)
+
+def element_forces(
+    elements: tuple[AbstractNonlinearElement, ...],
+    t: Float[ArrayLike, ""],
+    states,
+    ramp: Float[ArrayLike, ""] = 1.0,
+    *,
+    static: bool = False,
+) -> tuple[Float[Array, " d"], ...]:
+    """The one loop over nonlinear elements: each element's generalised force on its DOFs.
+
+    **Arguments:**
+
+    - `elements`: from :func:`nonlinear_elements`.
+    - `t`: time, s.
+    - `states`: one `(q, qdot)` pair per element, on the element's DOFs.
+    - `ramp`: start-up factor of the excitation (1: the physical element).
+    - `static`: the mean (static) forces instead.
+    """
+    out = []
+    for e, (q, qd) in zip(elements, states):
+        out.append(e.static_force(q) if static else e.generalized_force(t, q, qd, ramp))
+    return tuple(out)
+
+
+def nonlinear_force(
+    elements: tuple[AbstractNonlinearElement, ...],
+    t: Float[ArrayLike, ""],
+    q: Float[Array, " n"],
+    qdot: Float[Array, " n"],
+    ramp: Float[ArrayLike, ""] = 1.0,
+    *,
+    static: bool = False,
+) -> Float[Array, " n"]:
+    """Sum of the nonlinear elements' generalised forces in full coordinates, shape `(n,)`."""
+    idx = [np.asarray(e.dofs) for e in elements]
+    gs = element_forces(elements, t, [(q[i], qdot[i]) for i in idx], ramp, static=static)
+    F = jnp.zeros_like(q)
+    for i, g in zip(idx, gs):
+        F = F.at[i].add(g)
+    return F
 
 
 def replace_settings(model: Gearbox, **changes) -> Gearbox:
     """A copy of `model` with some default `simulate` settings changed (static fields)."""
     return dataclasses.replace(model, settings=dataclasses.replace(model.settings, **changes))
-
-
-class ContactLength(eqx.Module):
-    """Total contact-line length Σ gate·Δb/cos β_b of a sliced stiffness model, m."""
-
-    stiffness: eqx.Module
-
-    def __call__(self, phase, da=0.0):
-        c = self.stiffness.pairs(phase, da)
-        return jnp.sum(c.gate) * c.slice_width / jnp.cos(self.stiffness.geom.beta_b)
-
-
-class GearMeshElement(eqx.Module):
-    """The gear mesh element as the gearbox uses it (wraps `jaxgear.gear.mesh.GearMesh`).
-
-    Adds what the coupled model needs on top of the element: the mean (static) force for
-    the static equilibrium, the backlash preload of the linear starting guess, and the
-    per-sample outputs including the Hertzian contact stress (MODEL.md §3.5).
-    """
-
-    mesh: eqx.Module
-    E1: Float[Array, ""]
-    nu1: Float[Array, ""]
-    E2: Float[Array, ""]
-    nu2: Float[Array, ""]
-    n_pairs: int = eqx.field(static=True)
-    contact_fit: eqx.Module | None = None
-
-    def static_force(self, q12: Float[Array, " 12"]) -> Float[Array, " 12"]:
-        """Generalised force of the mean mesh (see `GearMesh.mean_force`)."""
-        return self.mesh.mean_force(q12)
-
-    def preload_vector(self) -> Float[Array, " 12"]:
-        m = self.mesh
-        V = m.projection(0.0)
-        return m.stiffness.mean(jnp.zeros(())) * m.backlash.b0 * V
-
-    def linearised_stiffness(self, da) -> Float[Array, "12 12"]:
-        return self.mesh.linearised_stiffness(da)
-
-    def generalized_force(self, t, q12, qd12, ramp=1.0) -> Float[Array, " 12"]:
-        return self.mesh.force(t, q12, qd12, ramp).generalized_force
-
-    def runtime(self):
-        """What the solver's right-hand side evaluates the mesh force with.
-
-        A :class:`jaxgear.gear.runtime.RuntimeMesh` (the same force, cheap to differentiate;
-        geometry fitted over |Δa| ≤ 0.06 m_n like the run-time stiffness) for a
-        `GearMesh`; the element itself for any other mesh model.
-        """
-        from .gear.mesh import GearMesh
-        from .gear.runtime import RuntimeMesh
-
-        if isinstance(self.mesh, GearMesh):
-            return RuntimeMesh.from_mesh(self.mesh, 0.06 * self.mesh.geometry.m_n)
-        return self
-
-    def contact_length(self, phase, da) -> Float[Array, ""]:
-        """Total contact-line length, m, at mesh phase `phase` and offset `da`.
-
-        From the stiffness model's own slice contacts when it has them (so that the stress and
-        the stiffness see the same pairs at the same phase): Σ gate · Δb / cos β_b — through a
-        fitted Fourier × Chebyshev form of it (`contact_fit`, built like the run-time stiffness)
-        when present; otherwise from `jaxgear.gear.contact.contact_line_length`.
-        """
-        from .gear.contact import contact_line_length
-
-        m = self.mesh
-        if self.contact_fit is not None:
-            return self.contact_fit(phase, da)
-        if hasattr(m.stiffness, "pairs"):
-            c = m.stiffness.pairs(phase, da)
-            return jnp.sum(c.gate) * c.slice_width / jnp.cos(m.geometry.beta_b)
-        return contact_line_length(m.geometry, phase, m.geometry.a_w + da, n_pairs=self.n_pairs)
-
-    def outputs(self, t, q12, qd12) -> dict:
-        """Mesh quantities at one instant, for the `Response` (SI)."""
-        from .gear.contact import hertz_line_contact_stress, reduced_radius_at_pitch_point
-
-        m = self.mesh
-        f = m.force(t, q12, qd12)
-        g = m.geometry
-        phase = m.mesh_phase(t)
-        a_w = g.a_w + f.da
-        L = self.contact_length(phase, f.da)
-        rho = reduced_radius_at_pitch_point(g, a_w)
-        Fn = jnp.abs(f.F_n)
-        loaded = Fn > 0.0
-        sigma = hertz_line_contact_stress(jnp.where(loaded, Fn, 1.0), L, rho, self.E1, self.nu1,
-                                          self.E2, self.nu2)
-        return {
-            "stiffness": f.k_m,
-            "dte": f.delta,
-            "ste": f.e,
-            "backlash": f.b,
-            "deflection": f.delta_m,
-            "force_normal": f.F_n,
-            "force_tangential": f.F_T,
-            "force_radial": f.F_r,
-            "force_axial": f.F_a,
-            "center_distance_offset": f.da,
-            "contact_length": L,
-            "contact_stress": jnp.where(loaded, sigma, 0.0),
-        }

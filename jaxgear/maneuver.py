@@ -71,33 +71,50 @@ class AbstractManeuver(eqx.Module):
 
 
 class LevelFlight(AbstractManeuver):
-    """Overload level flight: acceleration `accel` along body x plus gravity along −y.
+    """Overload level flight: acceleration `accel` plus gravity along −y.
 
-    $a_{eff} = (a_e\\,s(t),\\ g,\\ 0)$, $Ω = 0$ (MODEL.md §5, maneuver 1).
+    $a_{eff} = a_e\\,s(t) + (0,\\ g,\\ 0)$, $Ω = 0$ (MODEL.md §5, maneuver 1), with $a_e$
+    along body x (a scalar `accel`) or any body-frame vector (the load-factor vector, a
+    3-vector `accel`).
 
     **Arguments:**
 
-    - `accel`: overload acceleration a_e along body x, m/s² (e.g. `50 * jg.G0`).
+    - `accel`: overload acceleration, m/s²: a scalar along body x (e.g. `50 * jg.G0`) or a
+      body-frame 3-vector `(a_x, a_y, a_z)`.
     - `gravity`: magnitude of gravity, m/s² (default G0; 0 to switch gravity off).
-    - `profile`: optional time profile `s(t)` (a pure function, or an equinox Module)
-      multiplying `accel`; `None` for a constant overload.
+    - `profile`: optional time profile `s(t)` multiplying `accel`; `None` for a constant
+      overload. An equinox Module (or a `jax.tree_util.Partial`) whose array fields are
+      parameters: they are leaves of the maneuver, so they can be differentiated and swept.
+      A plain function is held as it is (no parameters).
     """
 
-    accel: Float[Array, ""]
+    accel: Float[Array, "*three"]
     gravity: Float[Array, ""]
-    profile: Callable | None = eqx.field(static=True)
+    profile: Callable | None
     rotating: ClassVar[bool] = False
 
-    def __init__(self, accel: Float[ArrayLike, ""] = 0.0, *, gravity: Float[ArrayLike, ""] = G0,
-                 profile: Callable | None = None):
+    def __init__(self, accel: Float[ArrayLike, "*three"] = 0.0, *,
+                 gravity: Float[ArrayLike, ""] = G0, profile: Callable | None = None):
         self.accel = jnp.asarray(accel, dtype=float)
         self.gravity = jnp.asarray(gravity, dtype=float)
         self.profile = profile
 
+    def __check_init__(self):
+        # shapes are known under tracing too, so this check also runs inside jit/vmap
+        if jnp.shape(self.accel) not in ((), (3,)):
+            raise ValueError(f"LevelFlight: accel has shape {jnp.shape(self.accel)}; expected a "
+                             "scalar (along body x) or a body-frame 3-vector, m/s^2")
+        if jnp.shape(self.gravity) != ():
+            raise ValueError(f"LevelFlight: gravity has shape {jnp.shape(self.gravity)}; "
+                             "expected a scalar, m/s^2")
+
     def a_eff(self, t):
         s = 1.0 if self.profile is None else self.profile(t)
-        ax = self.accel * s
-        return jnp.stack([ax, self.gravity + 0.0 * ax, 0.0 * ax])
+        if jnp.ndim(self.accel) == 0:
+            ax = self.accel * s
+            return jnp.stack([ax, self.gravity + 0.0 * ax, 0.0 * ax])
+        a = self.accel * s
+        return a + jnp.stack([0.0 * self.gravity, self.gravity, 0.0 * self.gravity])
 
     def omega(self, t):
         return jnp.zeros(3)

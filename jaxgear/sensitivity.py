@@ -60,6 +60,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .gearbox import Gearbox
 from .maneuver import AbstractManeuver, LevelFlight
 from .metrics import SUMMARY_NAMES, summarize
 from .solve import simulate
@@ -214,6 +215,11 @@ def _parse(name: str, model, maneuver) -> _Param:
         return _Param(name, lambda mo, ma: where_a(mo)[k - 1],
                       lambda mo, ma, p: (eqx.tree_at(where_a, mo, where_a(mo).at[k - 1].set(p)),
                                          ma))
+    if name == "input_torque":
+        # stored once as the power (the torque is P/Ω): set the power that gives torque p
+        return _Param(name, lambda mo, ma: mo.input_torque,
+                      lambda mo, ma, p: (eqx.tree_at(lambda x: x.power, mo,
+                                                     jnp.asarray(p) * mo.speed), ma))
     if name in _MODEL_SCALARS:
         def where_s(mo, name=name):
             return getattr(mo, name)
@@ -227,13 +233,15 @@ def _parse(name: str, model, maneuver) -> _Param:
     )
 
 
-def parameter_names(model, maneuver: AbstractManeuver | None = None) -> tuple[str, ...]:
+def parameter_names(model: Gearbox, maneuver: AbstractManeuver | None = None) -> tuple[str, ...]:
     """Every parameter name `wrt` accepts for `model` (and `maneuver`), in a fixed order."""
     names = []
     for i in range(1, len(model.bearings) + 1):
         names += [f"bearing{i}.{f}_{g}" for f in "kc" for g in _BEARING_GROUPS
                   if not (f == "c" and g == "torsion")]
     for shaft, s in _SHAFTS.items():
+        if s >= len(model.substructures):  # rigid ground: no casing substructure
+            continue
         sub = model.substructures[s]
         n = sub.disk_mass.shape[0]
         for field in ("disk_mass", "disk_Id", "disk_Ip"):
@@ -248,7 +256,12 @@ def parameter_names(model, maneuver: AbstractManeuver | None = None) -> tuple[st
     return tuple(names)
 
 
-def _check_names(wrt, model, maneuver) -> tuple[_Param, ...]:
+def resolve_parameters(wrt: str | Sequence[str], model: Gearbox,
+                       maneuver: AbstractManeuver) -> tuple[_Param, ...]:
+    """The parameters named by `wrt` (one name or several), each with its get/set functions.
+
+    Raises `ValueError` naming an unknown or repeated parameter.
+    """
     wrt = (wrt,) if isinstance(wrt, str) else tuple(wrt)
     if not wrt:
         raise ValueError("sensitivities: wrt=() must name at least one parameter")
@@ -257,17 +270,18 @@ def _check_names(wrt, model, maneuver) -> tuple[_Param, ...]:
     return tuple(_parse(n, model, maneuver) for n in wrt)
 
 
-def get_parameters(model, maneuver: AbstractManeuver, wrt: Sequence[str]) -> dict[str, Array]:
+def get_parameters(model: Gearbox, maneuver: AbstractManeuver, wrt: Sequence[str]) -> dict[str, Array]:
     """Current values of the parameters `wrt` (SI, see the table above), as a dict of scalars."""
-    return {p.name: jnp.asarray(p.get(model, maneuver)) for p in _check_names(wrt, model, maneuver)}
+    return {p.name: jnp.asarray(p.get(model, maneuver)) for p in resolve_parameters(wrt, model, maneuver)}
 
 
-def set_parameters(model, maneuver: AbstractManeuver, values: dict) -> tuple:
+def set_parameters(model: Gearbox, maneuver: AbstractManeuver,
+                   values: dict) -> tuple[Gearbox, AbstractManeuver]:
     """`(model, maneuver)` with the named parameters set to `values` (dict name → scalar, SI).
 
     Pure and differentiable in `values` (`eqx.tree_at`); parameters not named keep their value.
     """
-    for p in _check_names(tuple(values), model, maneuver):
+    for p in resolve_parameters(tuple(values), model, maneuver):
         model, maneuver = p.set(model, maneuver, jnp.asarray(values[p.name], dtype=float))
     return model, maneuver
 
@@ -299,7 +313,7 @@ def metric_function(
     the order of `metrics`, shape `(len(metrics),)` (SI units of each metric).
     """
     metrics = _check_metrics(metrics)
-    params = _check_names(wrt, model, maneuver)
+    params = resolve_parameters(wrt, model, maneuver)
 
     def f(values: dict) -> Float[Array, " metrics"]:
         mo, ma = model, maneuver
@@ -447,7 +461,7 @@ def _ad_settings(mode: str, probe_steps, settings: dict) -> dict:
 
 
 def sensitivities(
-    model,
+    model: Gearbox,
     maneuver: AbstractManeuver,
     *,
     metrics: Sequence[str],
@@ -478,7 +492,7 @@ def sensitivities(
     **Returns:** a :class:`Sensitivities` (`jacobian` shape `(M, P)`).
     """
     metrics = _check_metrics(metrics)
-    params = _check_names(wrt, model, maneuver)
+    params = resolve_parameters(wrt, model, maneuver)
     names = tuple(p.name for p in params)
     mode = _resolve_mode(mode, len(metrics), len(names))
     p0 = {p.name: jnp.asarray(p.get(model, maneuver), dtype=float) for p in params}
@@ -509,7 +523,7 @@ def _probe(model, maneuver, metrics, settings):
 
 
 def envelope_sensitivities(
-    model,
+    model: Gearbox,
     accel_g: Float[ArrayLike, " n"] | Sequence[float],
     *,
     metrics: Sequence[str],
@@ -536,7 +550,7 @@ def envelope_sensitivities(
         raise ValueError(f"envelope_sensitivities: accel_g must be 1-D, got shape {accel_g.shape}")
     metrics = _check_metrics(metrics)
     nominal = LevelFlight(accel_g[0] * G0, gravity=gravity)
-    params = _check_names(wrt, model, nominal)
+    params = resolve_parameters(wrt, model, nominal)
     names = tuple(p.name for p in params)
     mode = _resolve_mode(mode, len(metrics), len(names))
     fwd = {k: v for k, v in settings.items() if k != "adjoint"}
@@ -551,7 +565,7 @@ def envelope_sensitivities(
 def _envelope_jacobian(model, accel_g, gravity, metrics, names, mode, settings):
     def one(a):
         man = LevelFlight(a * G0, gravity=gravity)
-        params = _check_names(names, model, man)
+        params = resolve_parameters(names, model, man)
         p0 = {p.name: jnp.asarray(p.get(model, man), dtype=float) for p in params}
         f = metric_function(model, man, metrics, names, **settings)
         jac = _jacobian_fn(f, mode)(p0)

@@ -34,15 +34,25 @@ import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import lineax as lx
 import numpy as np
-from jaxtyping import Array, Float
+import optimistix as optx
+from jaxtyping import Array, ArrayLike, Float
 
 from .bearing import bearing_load_components
-from .gearbox import Gearbox, _rigid_body_vectors, _skew
+from .gearbox import (
+    AbstractNonlinearElement,
+    BaseLoads,
+    Gearbox,
+    element_forces,
+    nonlinear_elements,
+    nonlinear_force,
+)
 from .maneuver import AbstractManeuver
+from .results import RESULTS
 
 __all__ = ["Response", "UnrolledTsit5", "simulate", "simulate_batch", "static_equilibrium",
-           "sample_times"]
+           "static_equilibrium_result", "sample_times"]
 
 _Q_SCALE = 1e-6  # state scaling: η / 1e-6 (m·√kg) is O(1) for micrometre vibration
 
@@ -105,14 +115,17 @@ class Response(eqx.Module):
     - `q_static`: static equilibrium, shape `(n,)`.
     - `accel_measurement`: acceleration of the casing measurement node relative to the body
       frame (what an accelerometer measures minus the constant base acceleration), m/s²,
-      shape `(T, 6)`.
+      shape `(T, 6)` (zero when the bearings sit on rigid ground: no casing).
     - `input_disp`, `output_disp`: the 6 DOFs of the power input / output nodes, `(T, 6)`.
-    - `bearing_loads`: load `F_b` of each bearing on the casing (N, N·m), `(T, 4, 6)`.
+    - `bearing_loads`: load `F_b` of each bearing on the casing (N, N·m), `(T, n_b, 6)`, in
+      the model's bearing order.
     - `mesh`: dict of `(T,)` mesh quantities: `stiffness` (N/m), `dte` (δ along the LoA, m),
       `ste` (static TE e, m), `backlash` (half gap b, m), `deflection` (Δ_m, m),
       `force_normal`, `force_tangential`, `force_radial`, `force_axial` (N),
       `center_distance_offset` (Δa, m), `contact_stress` (Pa), `contact_length` (m).
-    - `result`: diffrax result code; `num_steps`: accepted + rejected steps.
+    - `result`: a :class:`jaxgear.RESULTS` item (successful, a diffrax failure, or a state
+      outside the model's range; see `jaxgear.results`); `num_steps`: accepted + rejected
+      steps.
     - `f_mesh`, `f_shaft1`, `f_shaft2`: Hz (static, for spectral labels).
     """
 
@@ -123,16 +136,16 @@ class Response(eqx.Module):
     accel_measurement: Float[Array, "T 6"]
     input_disp: Float[Array, "T 6"]
     output_disp: Float[Array, "T 6"]
-    bearing_loads: Float[Array, "T 4 6"]
+    bearing_loads: Float[Array, "T nb 6"]
     mesh: dict
-    result: dfx.RESULTS
+    result: RESULTS | dfx.RESULTS
     num_steps: Array
     f_mesh: float = eqx.field(static=True)
     f_shaft1: float = eqx.field(static=True)
     f_shaft2: float = eqx.field(static=True)
 
     def bearing(self, i: int) -> dict:
-        """x, y, z, radial and angle time histories of bearing `i` (1..4)."""
+        """x, y, z, radial and angle time histories of bearing `i` (1-based)."""
         return bearing_load_components(self.bearing_loads[..., i - 1, :])
 
 
@@ -153,49 +166,99 @@ def sample_times(model: Gearbox, duration: float, transient: float, sample_rate:
     return transient + np.arange(n) / sample_rate
 
 
-@eqx.filter_jit
-def static_equilibrium(
-    model: Gearbox, maneuver: AbstractManeuver, *, t: float = 0.0, iterations: int = 10
-) -> Float[Array, " n"]:
-    """Static equilibrium under the mean loads at time `t` (Newton, MODEL.md §6).
-
-    Solves $K q - F_{torque} - F_{base}(t, q) - F_{mesh,mean}(q) = 0$ with the phase-averaged
-    mesh stiffness at the instantaneous centre distance and the smoothed dead zone (no TE,
-    no damping). Starts from the linear solution with the mesh in contact; a fixed number of
-    Newton steps (quadratic convergence; differentiable by unrolling).
-
-    **Returns:** `q_s`, shape `(n,)`.
-    """
-    from .gearbox import base_loads
-
+def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps):
+    """Static equilibrium and its result code (see `static_equilibrium`)."""
     K = model.stiffness_matrix()
-    T = model.torque_vector()
+    n = model.n_dof
     md = np.asarray(model.mesh_dofs)
-    zeros = jnp.zeros(model.n_dof)
+    zeros = jnp.zeros(n)
     t = jnp.asarray(t, dtype=float)
+    base = model.base_loads()
+    idx = np.asarray(base.idx)
     # the base loads are affine in q: F_base(q) = F0 + B q (B = 0 without base rotation)
-    F0 = T + base_loads(model, maneuver, t, zeros, zeros)
+    F0 = model.torque_vector() + base(maneuver, t, zeros[idx], zeros[idx])
     if maneuver.rotating:
-        B = jax.jacfwd(lambda q: base_loads(model, maneuver, t, q, zeros))(zeros)
+        B = jax.jacfwd(lambda q: base(maneuver, t, q[idx], zeros[idx]))(zeros)
         K = K - B
-
-    def residual(q):
-        Fm = model.mesh.static_force(q[md])
-        return K @ q - F0 - jnp.zeros_like(q).at[md].set(Fm)
-
+    elements = nonlinear_elements(model)
     # linear start: mesh as a linear spring k̄ V Vᵀ preloaded by the backlash
     Km = model.mesh.linearised_stiffness(jnp.zeros(()))
-    q = jnp.linalg.solve(K.at[np.ix_(md, md)].add(Km),
-                         F0 + jnp.zeros_like(F0).at[md].add(model.mesh.preload_vector()))
+    q0 = jnp.linalg.solve(K.at[np.ix_(md, md)].add(Km),
+                          F0 + jnp.zeros_like(F0).at[md].add(model.mesh.preload_vector()))
+    # Newton in scaled units (q / 1 µm, residual / its load scale), so that one rtol/atol
+    # pair fits displacements and forces
+    f_ref = jax.lax.stop_gradient(jnp.maximum(jnp.max(jnp.abs(F0)), 1.0))
 
-    def step(q, _):
-        # Newton; only the 12 mesh DOFs are nonlinear, so the Jacobian is K − ∂F_mesh/∂q12
-        Jm = jax.jacfwd(model.mesh.static_force)(q[md])
-        J = K.at[np.ix_(md, md)].add(-Jm)
-        return q - jnp.linalg.solve(J, residual(q)), None
+    def residual(z, args):
+        K, F0 = args
+        q = z * _Q_SCALE
+        return (K @ q - F0 - nonlinear_force(elements, t, q, zeros, static=True)) / f_ref
 
-    q, _ = jax.lax.scan(step, q, None, length=iterations)
-    return q
+    sol = optx.root_find(
+        residual,
+        optx.Newton(rtol=rtol, atol=atol, linear_solver=lx.LU()),
+        q0 / _Q_SCALE,
+        args=(K, F0),
+        max_steps=max_steps,
+        adjoint=optx.ImplicitAdjoint(linear_solver=lx.LU()),
+        throw=False,
+    )
+    q = sol.value * _Q_SCALE
+    result = RESULTS.where(sol.result == optx.RESULTS.successful, RESULTS.successful,
+                           RESULTS.static_equilibrium_failed)
+    return q, result
+
+
+@eqx.filter_jit
+def static_equilibrium_result(
+    model: Gearbox,
+    maneuver: AbstractManeuver,
+    *,
+    t: Float[ArrayLike, ""] = 0.0,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    max_steps: int = 50,
+) -> tuple[Float[Array, " n"], RESULTS]:
+    """:func:`static_equilibrium` without raising: `(q_s, result)`.
+
+    `result` is `RESULTS.successful` or `RESULTS.static_equilibrium_failed`.
+    """
+    return _static(model, maneuver, t, rtol, atol, max_steps)
+
+
+@eqx.filter_jit
+def static_equilibrium(
+    model: Gearbox,
+    maneuver: AbstractManeuver,
+    *,
+    t: Float[ArrayLike, ""] = 0.0,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    max_steps: int = 50,
+) -> Float[Array, " n"]:
+    r"""Static equilibrium under the mean loads at time `t` (Newton, MODEL.md §6).
+
+    Solves $K q - F_{torque} - F_{base}(t, q) - F_{nl,mean}(q) = 0$ with the phase-averaged
+    mesh stiffness at the instantaneous centre distance and the smoothed dead zone (no TE,
+    no damping) and every nonlinear bearing's force, by `optimistix.root_find` with Newton's
+    method from the linear solution with the mesh in contact. Converged when successive
+    iterates agree to `rtol`/`atol` in units of 1 µm and the residual is below `atol` of
+    the load scale; differentiated by the implicit function theorem
+    (`optimistix.ImplicitAdjoint`), so gradients do not depend on the iterations.
+
+    **Arguments:**
+
+    - `model`, `maneuver`: the gearbox and the base motion.
+    - `t`: time at which the maneuver's loads are taken, s.
+    - `rtol`, `atol`: Newton tolerances (scaled units, above).
+    - `max_steps`: Newton iteration limit.
+
+    **Returns:** `q_s`, shape `(n,)`. Raises (also under `jit`) when Newton did not
+    converge; see :func:`static_equilibrium_result` for the non-raising form.
+    """
+    q, result = _static(model, maneuver, t, rtol, atol, max_steps)
+    return eqx.error_if(q, result == RESULTS.static_equilibrium_failed,
+                        "jaxgear.static_equilibrium: " + RESULTS[RESULTS.static_equilibrium_failed])
 
 
 def _ramp(t, t_ramp):
@@ -205,7 +268,7 @@ def _ramp(t, t_ramp):
 
 
 class _Reduced(eqx.Module):
-    """The reduced system, assembled once per solve (inside jit).
+    """The reduced system, assembled once per solve (inside jit); the `args` of the ODE.
 
     Everything the right-hand side needs is pre-multiplied by $(Φ^TMΦ)^{-1}$, so that one
     evaluation is a handful of small dense products (the solver's per-step cost is dominated
@@ -216,17 +279,17 @@ class _Reduced(eqx.Module):
     Phi: Array
     q_s: Array
     A_lin: Array  # M_r⁻¹ [K_r  C_r] (+ steady rotating-frame terms), (m, 2m)
-    c: Array  # M_r⁻¹ Φᵀ (K q_s − T) (+ steady rotating-frame terms), (m,)
-    B_L: Array  # M_r⁻¹ Φᵀ L, (m, 6)
-    B_MP: Array  # M_r⁻¹ Φᵀ M P, (m, 3k)
-    B_G: Array  # M_r⁻¹ Φᵀ G_rot, (m, 3)
-    B_mesh: Array  # M_r⁻¹ Φ_meshᵀ, (m, 12)
-    Phi_P: Array
-    u_s: Array
-    pos: Array
-    Phi_mesh: Array
-    q_s_mesh: Array
-    mesh_rt: eqx.Module  # the mesh force in run-time form (GearMeshElement.runtime)
+    c: Array  # M_r⁻¹ Φᵀ (K q_s − T) (+ steady base loads), (m,)
+    base: BaseLoads  # the base-load operator projected by M_r⁻¹ Φᵀ
+    Phi_P: Array  # Φ rows of the node translations (3k, m)
+    u_s: Array  # static node translations (3k,)
+    elements: tuple  # the nonlinear elements (run-time mesh form first)
+    el_q_s: tuple  # q_s on each element's DOFs
+    el_Phi: tuple  # Φ rows of each element's DOFs
+    el_B: tuple  # M_r⁻¹ Φ_eᵀ of each element
+    result: RESULTS  # of the static equilibrium
+    valid: Array  # static equilibrium converged, inside the model's range (else the ODE is η̇ = 0)
+    w_ref: float = eqx.field(static=True)
     base_folded: bool = eqx.field(static=True, default=False)  # steady maneuver folded in
 
 
@@ -235,81 +298,75 @@ def _reduce(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> _Reduced:
     M = model.mass_matrix()
     K = model.stiffness_matrix()
     C = model.damping_matrix()
-    q_s = static_equilibrium(model, maneuver)
+    q_s, result = _static(model, maneuver, 0.0, 1e-10, 1e-10, 50)
     Mr = Phi.T @ M @ Phi
     Kr = Phi.T @ K @ Phi
     omega = jax.lax.stop_gradient(model.basis_omega)
     Cr = Phi.T @ C @ Phi + 2.0 * model.modal_damping_ratio * jnp.diag(omega)
-    idx, pos = model.translational_positions()
-    flat = idx.reshape(-1)
-    Grot = jnp.zeros((model.n_dof, 3))
-    for i in range(2):
-        s, o = model.substructures[i], model.offsets[i]
-        R = _rigid_body_vectors(s)[:, 3:6]  # rigid rotations (as in gearbox.base_loads)
-        Grot = Grot.at[o : o + s.n_dof].add(-model.spin[i] * (s.G @ R))
-    md = np.asarray(model.mesh_dofs)
     Minv = jnp.linalg.inv(Mr)
     A_lin = Minv @ jnp.concatenate([Kr, Cr], axis=1)
     c = Minv @ (Phi.T @ (K @ q_s - model.torque_vector()))
-    B_MP = Minv @ (Phi.T @ M)[:, flat]
-    B_G = Minv @ (Phi.T @ Grot)
+    base = model.base_loads().project(Minv @ Phi.T)
+    flat = np.asarray(base.idx)
     Phi_P = Phi[flat, :]
     u_s = q_s[flat]
-    B_L = Minv @ (Phi.T @ model.body_load_matrix())
     folded = bool(maneuver.steady)
     if folded:
-        # constant a_eff, Ω, Ω̇: the base-load terms of `_accel`, −B_L [a_eff; Ω̇] and the
-        # rotating-frame terms −B_MP [pos (ΩΩ)ᵀ + u Aᵀ + 2 u̇ Ωᵀ] + B_G ω with u = u_s + Φ_P η,
-        # u̇ = Φ_P η̇, are affine in (η, η̇): fold them into c and A_lin once per solve
-        w, wd = maneuver.omega(0.0), maneuver.omega_dot(0.0)
-        W = _skew(w)
-        A = W @ W + _skew(wd)
-        k = pos.shape[0]
-        field0 = (pos @ (W @ W).T + u_s.reshape(k, 3) @ A.T).reshape(-1)
-        L_u = jnp.kron(jnp.eye(k), A) @ Phi_P  # vec(u Aᵀ) = (I ⊗ A) vec(u), row-major
-        L_ud = 2.0 * jnp.kron(jnp.eye(k), W) @ Phi_P
-        c = c + B_L @ jnp.concatenate([maneuver.a_eff(0.0), wd]) + B_MP @ field0 - B_G @ w
-        A_lin = A_lin + jnp.concatenate([B_MP @ L_u, B_MP @ L_ud], axis=1)
+        # constant a_eff, Ω, Ω̇: the base loads at u = u_s + Φ_P η, u̇ = Φ_P η̇ are affine in
+        # (η, η̇): fold them into c and A_lin once per solve
+        f0, B, Bd = base.affine(maneuver, 0.0, u_s, Phi_P)
+        c = c - f0
+        A_lin = A_lin - jnp.concatenate([B, Bd], axis=1)
+    elements = nonlinear_elements(model, runtime=True)
+    el_idx = [np.asarray(e.dofs) for e in elements]
+    md = np.asarray(model.mesh_dofs)
+    da_s = model.mesh.mesh.center_distance_offset(q_s[md])
+    valid = (result == RESULTS.successful) & (jnp.abs(da_s) <= model.mesh.da_max)
     return _Reduced(
         t_ramp=jnp.asarray(t_ramp, dtype=float),
         Phi=Phi,
         q_s=q_s,
         A_lin=A_lin,
         c=c,
-        B_L=B_L,
-        B_MP=B_MP,
-        B_G=B_G,
-        B_mesh=Minv @ Phi[md, :].T,
+        base=base,
         Phi_P=Phi_P,
         u_s=u_s,
-        pos=pos,
-        Phi_mesh=Phi[md, :],
-        q_s_mesh=q_s[md],
-        mesh_rt=model.mesh.runtime(),
+        elements=elements,
+        el_q_s=tuple(q_s[i] for i in el_idx),
+        el_Phi=tuple(Phi[i, :] for i in el_idx),
+        el_B=tuple(Minv @ Phi[i, :].T for i in el_idx),
+        result=result,
+        valid=valid,
+        w_ref=2.0 * math.pi * model.f_mesh,
         base_folded=folded,
     )
 
 
-def _accel(model, maneuver, red: _Reduced, t, eta, etad):
+def _accel(maneuver, red: _Reduced, t, eta, etad):
     """η̈ of the reduced equations (module docstring) at time `t`."""
     acc = -red.c - red.A_lin @ jnp.concatenate([eta, etad])
     if not red.base_folded:  # a steady maneuver has its base loads in c and A_lin (_reduce)
-        wd = maneuver.omega_dot(t)
-        acc = acc - red.B_L @ jnp.concatenate([maneuver.a_eff(t), wd])
-    if maneuver.rotating and not red.base_folded:
-        # static: level flight skips the rotating-frame terms (all zero)
-        w = maneuver.omega(t)
-        W = _skew(w)
-        A = W @ W + _skew(wd)
-        k = red.pos.shape[0]
-        u = (red.u_s + red.Phi_P @ eta).reshape(k, 3)
-        ud = (red.Phi_P @ etad).reshape(k, 3)
-        field = red.pos @ (W @ W).T + u @ A.T + 2.0 * ud @ W.T
-        acc = acc - red.B_MP @ field.reshape(-1) + red.B_G @ w
-    q12 = red.q_s_mesh + red.Phi_mesh @ eta
-    qd12 = red.Phi_mesh @ etad
-    g12 = red.mesh_rt.generalized_force(t, q12, qd12, _ramp(t, red.t_ramp))
-    return acc + red.B_mesh @ g12
+        acc = acc + red.base(maneuver, t, red.u_s + red.Phi_P @ eta, red.Phi_P @ etad)
+    states = [(q0 + P @ eta, P @ etad) for q0, P in zip(red.el_q_s, red.el_Phi)]
+    for B, g in zip(red.el_B, element_forces(red.elements, t, states, _ramp(t, red.t_ramp))):
+        acc = acc + B @ g
+    return acc
+
+
+def _vector_field(t, y, args):
+    """The scaled first-order ODE of the reduced system; `args = (maneuver, reduced)`."""
+    maneuver, red = args
+    m = red.Phi.shape[1]
+    w_ref = red.w_ref
+    eta = y[:m] * _Q_SCALE
+    etad = y[m:] * (_Q_SCALE * w_ref)
+    etadd = _accel(maneuver, red, t, eta, etad)
+    f = jnp.concatenate([y[m:] * w_ref, etadd / (_Q_SCALE * w_ref)])
+    # a static state outside the model's range is reported (RESULTS); integrate nothing then
+    return jnp.where(red.valid, f, 0.0)
+
+
+_batched_vector_field = eqx.filter_vmap(_vector_field, in_axes=(None, 0, 0))
 
 
 # --------------------------------------------------------------------------------- simulate
@@ -342,10 +399,15 @@ def simulate(
     - `solver`, `stepsize_controller`, `adjoint`: diffrax objects; defaults
       :class:`UnrolledTsit5` (Tsit5),
       `PIDController(rtol, atol)` from the case settings, `RecursiveCheckpointAdjoint()`.
+      The reduced system reaches the vector field through diffrax's `args`, so every
+      diffrax adjoint works (`BacksolveAdjoint`, `ForwardMode` for forward-mode
+      derivatives, ...).
     - `max_steps`: solver step limit.
     - `dt0`: initial step, s (the step of a `diffrax.ConstantStepSize` controller); default
       `0.02 / f_m`.
-    - `throw`: raise on solver failure (else report it in `Response.result`).
+    - `throw`: raise (also under `jit`) with a one-line message when the result is not
+      successful; with `throw=False` nothing raises and `Response.result` says what happened
+      (:class:`jaxgear.RESULTS`, :func:`jaxgear.result_message`).
     - `progress`: show a diffrax progress bar (tqdm).
 
     **Returns:** a :class:`Response`.
@@ -407,40 +469,25 @@ def _simulate(model, maneuver, ts, solver, controller, adjoint, max_steps, throw
     # the excitation (stiffness fluctuation, TE, runout) is ramped in over the first half of
     # the transient, so the start from the static equilibrium does not ring the slow modes
     m = model.n_modes
-    w_ref = 2.0 * jnp.pi * model.f_mesh
-
-    def one_rhs(t, y, man, red):
-        eta = y[:m] * _Q_SCALE
-        etad = y[m:] * (_Q_SCALE * w_ref)
-        etadd = _accel(model, man, red, t, eta, etad)
-        return jnp.concatenate([y[m:] * w_ref, etadd / (_Q_SCALE * w_ref)])
-
     if batched:
         # one ODE for the whole batch (state (B, 2m)): a single adaptive step sequence with
         # the error norm over all cases, so the loop predicate is not batched (a vmapped
         # while loop would select every loop-carried buffer at every step)
         red = eqx.filter_vmap(lambda man: _reduce(model, man, 0.5 * ts[0]))(maneuver)
-        n_batch = red.q_s.shape[0]
-        vrhs = eqx.filter_vmap(one_rhs, in_axes=(None, 0, 0, 0))
-
-        def rhs(t, y, args):
-            return vrhs(t, y, maneuver, red)
-
-        y0 = jnp.zeros((n_batch, 2 * m))
+        y0 = jnp.zeros((red.q_s.shape[0], 2 * m))
+        term = dfx.ODETerm(_batched_vector_field)
     else:
         red = _reduce(model, maneuver, 0.5 * ts[0])
-
-        def rhs(t, y, args):
-            return one_rhs(t, y, maneuver, red)
-
         y0 = jnp.zeros(2 * m)
+        term = dfx.ODETerm(_vector_field)
     sol = dfx.diffeqsolve(
-        dfx.ODETerm(rhs),
+        term,
         solver,
         t0=0.0,
         t1=ts[-1],
         dt0=dt0,
         y0=y0,
+        args=(maneuver, red),
         saveat=dfx.SaveAt(ts=ts),
         stepsize_controller=controller,
         adjoint=adjoint,
@@ -448,36 +495,66 @@ def _simulate(model, maneuver, ts, solver, controller, adjoint, max_steps, throw
         throw=False,
         progress_meter=meter,
     )
-    ys = sol.ys
-    failed = (sol.result != dfx.RESULTS.successful) | ~jnp.all(jnp.isfinite(ys))
-    if throw:
-        ys = eqx.error_if(
-            ys,
-            failed,
-            "jaxgear.simulate: the time integration failed (step-size collapse, step limit "
-            "reached or a non-finite state): the model is unstable or the settings are too "
-            "coarse; check damping, stiffness signs and max_steps",
-        )
-    eta = ys[..., :m] * _Q_SCALE
-    etad = ys[..., m:] * (_Q_SCALE * w_ref)
+    w_ref = 2.0 * jnp.pi * model.f_mesh
+    eta = sol.ys[..., :m] * _Q_SCALE
+    etad = sol.ys[..., m:] * (_Q_SCALE * w_ref)
     if batched:
         post = lambda man, r, e, ed: _postprocess(model, man, r, ts, e, ed, sol)  # noqa: E731
-        return eqx.filter_vmap(post, in_axes=(0, 0, 1, 1))(maneuver, red, eta, etad)
-    return _postprocess(model, maneuver, red, ts, eta, etad, sol)
+        res = eqx.filter_vmap(post, in_axes=(0, 0, 1, 1))(maneuver, red, eta, etad)
+    else:
+        res = _postprocess(model, maneuver, red, ts, eta, etad, sol)
+    if throw:
+        res = _raise_on_failure(res)
+    return res
+
+
+def _result_code(model, red, sol_result, q, mesh_out) -> RESULTS:
+    """The first failure of the solve (jaxgear.results docstring), or successful."""
+    da_max = model.mesh.da_max
+    da = mesh_out["center_distance_offset"]
+    checks = (
+        (red.result != RESULTS.successful, RESULTS.static_equilibrium_failed),
+        (~red.valid | (jnp.max(jnp.abs(da)) > da_max), RESULTS.center_distance_out_of_range),
+        (None, RESULTS.promote(sol_result)),
+        (~jnp.all(jnp.isfinite(q)), RESULTS.nonfinite_state),
+        (jnp.min(mesh_out["stiffness"]) < 0.0, RESULTS.negative_mesh_stiffness),
+        (jnp.min(mesh_out["contact_length"]) < 0.0, RESULTS.negative_contact_length),
+        (jnp.min(mesh_out["backlash"]) < 0.0, RESULTS.negative_backlash),
+    )
+    result = RESULTS.successful
+    for bad, code in reversed(checks):  # the first check that fails wins
+        if bad is None:  # the solver's own code
+            bad = code != RESULTS.successful
+        result = RESULTS.where(bad, code, result)
+    return result
+
+
+def _raise_on_failure(res: Response) -> Response:
+    """`throw=True`: raise with the one-line message of the first failure."""
+    names = ("max_steps_reached", "dt_min_reached", "max_steps_rejected", "internal_error",
+             "static_equilibrium_failed", "nonfinite_state", "center_distance_out_of_range",
+             "negative_mesh_stiffness", "negative_contact_length", "negative_backlash")
+    q = res.q
+    for name in names:
+        code = getattr(RESULTS, name)
+        q = eqx.error_if(q, res.result == code, "jaxgear.simulate: " + " ".join(RESULTS[code].split()))
+    q = eqx.error_if(q, res.result != RESULTS.successful, "jaxgear.simulate: the solve failed")
+    return eqx.tree_at(lambda r: r.q, res, q)
 
 
 def _postprocess(model, maneuver, red, ts, eta, etad, sol) -> Response:
     Phi = red.Phi
     q = red.q_s[None, :] + eta @ Phi.T
     qdot = etad @ Phi.T
-    etadd = jax.vmap(lambda t, e, ed: _accel(model, maneuver, red, t, e, ed))(ts, eta, etad)
-    meas = np.asarray(model.measurement_dofs)
-    accel = etadd @ Phi[meas, :].T
+    etadd = jax.vmap(lambda t, e, ed: _accel(maneuver, red, t, e, ed))(ts, eta, etad)
+    if model.measurement_dofs is None:  # rigid ground: no casing, no accelerometer
+        accel = jnp.zeros((ts.shape[0], 6))
+    else:
+        accel = etadd @ Phi[np.asarray(model.measurement_dofs), :].T
     md = np.asarray(model.mesh_dofs)
     mesh_out = jax.vmap(model.mesh.outputs)(ts, q[:, md], qdot[:, md])
-    loads = jnp.stack([jax.vmap(b.load)(q, qdot) for b in model.bearings], axis=1)
+    loads = jnp.stack([jax.vmap(b.load)(q, qdot, ts) for b in model.bearings], axis=1)
     ni, no = model.node_dofs["power_input"], model.node_dofs["power_output"]
-    num_steps = sol.stats["num_steps"]
     return Response(
         ts=ts,
         q=q,
@@ -488,8 +565,8 @@ def _postprocess(model, maneuver, red, ts, eta, etad, sol) -> Response:
         output_disp=q[:, np.asarray(no)],
         bearing_loads=loads,
         mesh=mesh_out,
-        result=sol.result,
-        num_steps=num_steps,
+        result=_result_code(model, red, sol.result, q, mesh_out),
+        num_steps=sol.stats["num_steps"],
         f_mesh=model.f_mesh,
         f_shaft1=model.f_shaft1,
         f_shaft2=model.f_shaft2,

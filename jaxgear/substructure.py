@@ -17,7 +17,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 DOF_NAMES = ("ux", "uy", "uz", "rx", "ry", "rz")
 
@@ -29,6 +29,36 @@ NODE_KINDS = (
     "geometric_feature",
     "measurement",
 )
+
+
+def rigid_body_vectors(positions: Float[ArrayLike, "nodes 3"]) -> Float[Array, "n6 6"]:
+    """Rigid-body motion vectors of 6-DOF nodes about the origin (MODEL.md §2.3, §5).
+
+    Column `k < 3` is a unit translation along axis `k`; column `3 + k` is a unit rotation
+    `ω = e_k` about the origin, which moves a node at `p` by $\\omega \\times p = -[p]_\\times
+    \\omega$ and sets its rotational DOFs to $\\omega$. The one definition used by the
+    build-time condensation (`jaxgear.fe.condense`) and the run-time base loads.
+
+    **Arguments:**
+
+    - `positions`: node positions, m, shape `(n_nodes, 3)` (NumPy or JAX).
+
+    **Returns:** `R`, shape `(6 n_nodes, 6)` (translation columns dimensionless, rotation
+    columns m/rad in the translational rows).
+    """
+    p = jnp.asarray(positions, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"positions must have shape (n_nodes, 3), got {p.shape}")
+    n = p.shape[0]
+    z = jnp.zeros(n)
+    # -[p]x per node, (n, 3, 3)
+    px = jnp.stack([jnp.stack([z, p[:, 2], -p[:, 1]], -1),
+                    jnp.stack([-p[:, 2], z, p[:, 0]], -1),
+                    jnp.stack([p[:, 1], -p[:, 0], z], -1)], axis=1)
+    eye = jnp.broadcast_to(jnp.eye(3), (n, 3, 3))
+    top = jnp.concatenate([eye, px], axis=2)
+    bot = jnp.concatenate([jnp.zeros((n, 3, 3)), eye], axis=2)
+    return jnp.concatenate([top, bot], axis=1).reshape(6 * n, 6)
 
 
 class ReducedSubstructure(eqx.Module):
@@ -115,6 +145,18 @@ class ReducedSubstructure(eqx.Module):
     def L(self) -> Float[Array, "n 6"]:
         """Condensed body-load influence: inertial load of base acceleration `a` is `-L a`."""
         return self.density_scale * self.L_base + jnp.einsum("d,dij->ij", self.disk_mass, self.Lt)
+
+    @property
+    def R(self) -> Float[Array, "n 6"]:
+        """Rigid-body vectors of this substructure's DOFs about the body origin (modal rows 0)."""
+        R = rigid_body_vectors(self.node_positions)
+        return jnp.concatenate([R, jnp.zeros((self.n_modes, 6))], axis=0)
+
+    @property
+    def body_load(self) -> Float[Array, "n 6"]:
+        """Body-load influence used by the gearbox: `M R` for a free substructure (exact for
+        Guyan and Craig–Bampton, with the disks' rotary inertia), `L` for a grounded one."""
+        return self.L if self.grounded else self.M @ self.R
 
     def node_index(self, name: str) -> int:
         """Index of the condensation node called `name` (raises ValueError if absent)."""

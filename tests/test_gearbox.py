@@ -47,6 +47,12 @@ def stiff(agb):
     return case, model
 
 
+def _no_gyro(model):
+    """The model with the shafts' gyroscopic matrices zeroed (no spin effects)."""
+    return eqx.tree_at(lambda m: [x for s in m.substructures[:2] for x in (s.G_base, s.Gp)], model,
+                       [jnp.zeros_like(x) for s in model.substructures[:2] for x in (s.G_base, s.Gp)])
+
+
 def _bearing_loads(model, q):
     return np.array([np.asarray(b.load(q, jnp.zeros_like(q))) for b in model.bearings])
 
@@ -163,7 +169,7 @@ def test_gyroscopic_moment_of_spinning_shafts_on_rotating_base(agb):
     man = jg.RotatingBase(0.0, speed=wb, gravity=0.0)
     z = jnp.zeros(model.n_dof)
     F_on = base_loads(model, man, T0, z, z)
-    F_off = base_loads(eqx.tree_at(lambda m: m.spin, model, jnp.zeros(2)), man, T0, z, z)
+    F_off = base_loads(_no_gyro(model), man, T0, z, z)
     dF = np.asarray(F_on - F_off)
     for k, shaft in enumerate((case.driving_shaft, case.driven_shaft)):
         ip = _shaft_mass_props(shaft)[2]
@@ -177,8 +183,7 @@ def test_gyroscopic_couple_on_bearings_static(stiff):
     wb = 5.0
     man = jg.RotatingBase(0.0, speed=wb, gravity=0.0)
     d = _bearing_loads(model, jg.static_equilibrium(model, man)) - _bearing_loads(
-        eqx.tree_at(lambda m: m.spin, model, jnp.zeros(2)),
-        jg.static_equilibrium(eqx.tree_at(lambda m: m.spin, model, jnp.zeros(2)), man))
+        _no_gyro(model), jg.static_equilibrium(_no_gyro(model), man))
     for k, (shaft, (i, j)) in enumerate(((case.driving_shaft, (0, 1)), (case.driven_shaft, (2, 3)))):
         ip = _shaft_mass_props(shaft)[2]
         w = float(model.spin[k])
@@ -209,8 +214,8 @@ def test_steady_rotation_folded_into_linear_operators(agb):
     for _ in range(3):
         eta = jnp.asarray(1e-6 * rng.standard_normal(model.n_modes))
         etad = jnp.asarray(1e-3 * rng.standard_normal(model.n_modes))
-        a = solve._accel(model, man, red, 0.013, eta, etad)
-        b = solve._accel(model, gen, unf, 0.013, eta, etad)
+        a = solve._accel(man, red, 0.013, eta, etad)
+        b = solve._accel(gen, unf, 0.013, eta, etad)
         assert float(jnp.max(jnp.abs(a - b))) < 1e-10 * float(jnp.max(jnp.abs(b)))
 
 

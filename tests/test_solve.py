@@ -160,11 +160,25 @@ def test_summary_names_and_finite(agb):
 
 def test_unstable_setting_raises_instead_of_nan(agb):
     bad = eqx.tree_at(lambda m: m.modal_damping_ratio, agb["model"], jnp.asarray(-5.0))
-    # the solver's message, or the mesh geometry check that a runaway state trips first (which
-    # says that the state diverged)
-    with pytest.raises(RuntimeError, match="time integration failed|the state diverged"):
+    # one line naming what went wrong (a runaway state leaves the mesh's range or the solver
+    # fails); with throw=False nothing raises and the result says it
+    with pytest.raises(RuntimeError, match="jaxgear.simulate: "):
         res = jg.simulate(bad, _flight(0.0), **SIM)
         jg.summarize(res)["dte_rms"].block_until_ready()
+    res = jg.simulate(bad, _flight(0.0), **SIM, throw=False)
+    assert res.result != jg.RESULTS.successful
+    assert jg.result_message(res.result)
+
+
+def test_extreme_overload_gives_a_result_code_not_an_error(agb):
+    """1e6 g puts the static centre-distance offset far outside the fitted range: throw=False
+    returns the code (nothing raises, no geometry check trips); throw=True raises one line."""
+    man = _flight(1e6 * G0)
+    res = jg.simulate(agb["model"], man, **SIM, throw=False)
+    assert res.result == jg.RESULTS.center_distance_out_of_range
+    assert jg.result_message(res.result).startswith("centre-distance offset")
+    with pytest.raises(RuntimeError, match="jaxgear.simulate: centre-distance offset"):
+        jax.block_until_ready(jg.simulate(agb["model"], man, **SIM).q)
 
 
 # ----------------------------------------------------------------------------- the test rig
@@ -235,3 +249,28 @@ def test_unrolled_tsit5_is_diffrax_tsit5():
     ga = jax.grad(lambda k: g(UnrolledTsit5(), k))(4.0)
     gb = jax.grad(lambda k: g(dfx.Tsit5(), k))(4.0)
     assert abs(float(ga - gb)) < 1e-10 * abs(float(gb))
+
+
+@pytest.mark.slow
+def test_other_adjoints_run_and_agree(agb):
+    """The reduced system reaches diffrax through `args`: forward mode (`ForwardMode`) and
+    the continuous adjoint (`BacksolveAdjoint`) give the gradient of the default
+    (`RecursiveCheckpointAdjoint`) reverse mode."""
+    import diffrax as dfx
+
+    model = agb["model"]
+    kw = dict(SIM, duration=0.004, transient=0.002)
+    c0 = model.mesh.mesh.c_m
+
+    def f(c, adjoint):
+        m = eqx.tree_at(lambda m: m.mesh.mesh.c_m, model, c)
+        return jg.summarize(jg.simulate(m, _flight(A_E), adjoint=adjoint, **kw))["dte_rms"]
+
+    g_rev = float(jax.grad(lambda c: f(c, dfx.RecursiveCheckpointAdjoint()))(c0))
+    g_fwd = float(jax.jvp(lambda c: f(c, dfx.ForwardMode()), (c0,), (jnp.ones_like(c0),))[1])
+    g_back = float(jax.grad(lambda c: f(c, dfx.BacksolveAdjoint()))(c0))
+    fd = float(f(c0 * 1.01, None) - f(c0 * 0.99, None)) / float(0.02 * c0)
+    assert g_rev < 0  # more mesh damping, less dynamic transmission error
+    np.testing.assert_allclose(g_fwd, g_rev, rtol=1e-6)
+    np.testing.assert_allclose(g_back, g_rev, rtol=2e-2)
+    np.testing.assert_allclose(g_rev, fd, rtol=2e-2)

@@ -12,6 +12,7 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
+from .. import substructure
 from .beam import ArrayIn, Real
 
 __all__ = [
@@ -252,32 +253,18 @@ def reduce_matrices(T: np.ndarray, *mats) -> tuple[np.ndarray, ...]:
 
 
 def rigid_body_vectors(positions: ArrayIn) -> np.ndarray:
-    """Rigid-body motion vectors of 6-DOF nodes about the origin (MODEL.md §2.3, §5).
+    """Rigid-body motion vectors of 6-DOF nodes about the origin, as a NumPy array.
 
-    Column `k < 3` is a unit translation along axis `k`; column `3 + k` is a unit rotation
-    `ω = e_k` about the origin, which moves a node at `p` by $\\omega \\times p$ and sets its
-    rotational DOFs to $\\omega$.
+    The build-time form of :func:`jaxgear.substructure.rigid_body_vectors` (the one
+    definition; see there).
 
     **Arguments:**
 
     - `positions`: node positions, m, shape `(n_nodes, 3)`.
 
-    **Returns:**
-
-    `R`, shape `(6 n_nodes, 6)` (translation columns dimensionless, rotation columns m/rad
-    in the translational rows).
+    **Returns:** `R`, shape `(6 n_nodes, 6)`.
     """
-    p = np.asarray(positions, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"positions must have shape (n_nodes, 3), got {p.shape}")
-    n = p.shape[0]
-    R = np.zeros((n, 6, 6))
-    eye = np.eye(3)
-    R[:, 0:3, 0:3] = eye
-    # ω × p for ω = e_k is column k of the cross-product matrix -[p]×.
-    R[:, 0:3, 3:6] = -np.cross(p[:, None, :], eye[None, :, :]).transpose(0, 2, 1)
-    R[:, 3:6, 3:6] = eye
-    return R.reshape(6 * n, 6)
+    return np.asarray(substructure.rigid_body_vectors(np.asarray(positions, dtype=float)))
 
 
 def rbe3_weights(node_coords: ArrayIn, weights: ArrayIn | None = None) -> np.ndarray:

@@ -60,6 +60,7 @@ $a_w + \Delta a(q)$ (through $\alpha_{wt}$ and $r_{wk}$); in the body frame it d
 rotate with the base.
 """
 
+import abc
 import math
 
 import equinox as eqx
@@ -76,6 +77,9 @@ from .geometry import (
 )
 
 __all__ = [
+    "AbstractBacklash",
+    "AbstractMeshStiffness",
+    "AbstractTransmissionError",
     "Backlash",
     "GearMesh",
     "HarmonicError",
@@ -118,6 +122,10 @@ def _check_finite(owner: str, name: str, x) -> None:
     if v is not None and not np.all(np.isfinite(v)):
         shown = float(v) if v.ndim == 0 else v.tolist()
         raise ValueError(f"{owner}: {name}={shown!r} must be finite")
+
+
+def _clip(da, da_max):
+    return da if da_max is None else jnp.clip(da, -da_max, da_max)
 
 
 def _check_flank(flank) -> None:
@@ -356,7 +364,43 @@ def mesh_damping(
 # --------------------------------------------------------------------------------------------
 
 
-class HarmonicMeshStiffness(eqx.Module):
+class AbstractMeshStiffness(eqx.Module):
+    """A time-varying mesh stiffness model: $k_m(\\phi, \\Delta a)$ and its phase mean, N/m.
+
+    Subclasses implement `__call__(phase, da)` (mesh phase in cycles, centre-distance offset
+    in m) and `mean(da)`; see :class:`HarmonicMeshStiffness` and
+    :mod:`jaxgear.gear.stiffness`.
+    """
+
+    @abc.abstractmethod
+    def __call__(self, phase: ScalarLike, da: ScalarLike) -> Scalar:
+        """Mesh stiffness, N/m."""
+
+    @abc.abstractmethod
+    def mean(self, da: ScalarLike) -> Scalar:
+        """Mean of the mesh stiffness over one mesh cycle, N/m."""
+
+
+class AbstractTransmissionError(eqx.Module):
+    """A static transmission error $e(t)$ along the flank normal, m (MODEL.md §3.3)."""
+
+    @abc.abstractmethod
+    def __call__(self, t: ScalarLike, f_m: ScalarLike, f1: ScalarLike, f2: ScalarLike) -> Scalar:
+        """$e(t)$, m, for mesh / pinion / wheel frequencies in Hz."""
+
+
+class AbstractBacklash(eqx.Module):
+    """A backlash half gap $b(t, \\Delta a)$ along the flank normal, m (MODEL.md §3.3)."""
+
+    b0: eqx.AbstractVar[Scalar]
+
+    @abc.abstractmethod
+    def __call__(self, t: ScalarLike, da: ScalarLike, geometry: GearPairGeometry,
+                 f1: ScalarLike, f2: ScalarLike) -> Scalar:
+        """Half gap, m, at time `t` (s) and centre-distance offset `da` (m)."""
+
+
+class HarmonicMeshStiffness(AbstractMeshStiffness):
     r"""Mesh stiffness as a mean plus harmonics of the mesh phase (MODEL.md §3.4).
 
     $$k_m(\phi, \Delta a) = \bar k + \sum_{j=1}^{H} K_j\cos(2\pi j\phi + \varphi_j),$$
@@ -407,7 +451,7 @@ class HarmonicMeshStiffness(eqx.Module):
         return self.k_mean
 
 
-class HarmonicError(eqx.Module):
+class HarmonicError(AbstractTransmissionError):
     r"""Static (unloaded, geometric) transmission error along the flank normal (MODEL.md §3.3).
 
     $$e(t) = \sum_{k=1}^{H} A_k\cos(2\pi k f_m t + \varphi_k)
@@ -468,7 +512,7 @@ class HarmonicError(eqx.Module):
         return mesh + run1 + run2
 
 
-class Backlash(eqx.Module):
+class Backlash(AbstractBacklash):
     r"""Backlash half gap along the flank normal (MODEL.md §3.3).
 
     $$b(t, \Delta a) = b_0 + r_1\cos(2\pi f_1 t + \psi_1) + r_2\cos(2\pi f_2 t + \psi_2)
@@ -603,7 +647,7 @@ class GearMesh(eqx.Module):
     """
 
     geometry: GearPairGeometry
-    stiffness: eqx.Module
+    stiffness: eqx.Module  # an AbstractMeshStiffness (checked in __check_init__)
     error: HarmonicError
     backlash: Backlash
     eps: Scalar = eqx.field(converter=_f)
@@ -620,12 +664,11 @@ class GearMesh(eqx.Module):
             raise ValueError(  # noqa: TRY004
                 f"{name}: geometry must be a GearPairGeometry, got {type(self.geometry).__name__}"
             )
-        for meth in ("__call__", "mean"):
-            if not callable(getattr(self.stiffness, meth, None)):
-                raise ValueError(  # noqa: TRY004
-                    f"{name}: stiffness {type(self.stiffness).__name__} has no method {meth!r}; "
-                    "it must provide __call__(phase, da) and mean(da) (N/m)"
-                )
+        if not isinstance(self.stiffness, AbstractMeshStiffness):
+            raise ValueError(  # noqa: TRY004
+                f"{name}: stiffness must be an AbstractMeshStiffness (__call__(phase, da) and "
+                f"mean(da), N/m), got {type(self.stiffness).__name__}"
+            )
         if not isinstance(self.error, HarmonicError):
             raise ValueError(  # noqa: TRY004
                 f"{name}: error must be a HarmonicError, got {type(self.error).__name__}"
@@ -719,14 +762,18 @@ class GearMesh(eqx.Module):
         """
         return _f(delta) + _f(da) * jnp.dot(V[0:3], self.e_c)
 
-    def mean_force(self, q: Float[ArrayLike, " 12"]) -> Float[Array, " 12"]:
+    def mean_force(self, q: Float[ArrayLike, " 12"],
+                   da_max: ScalarLike | None = None) -> Float[Array, " 12"]:
         r"""Generalised force of the mean mesh (static equilibrium): no TE, no runout, no damping.
 
         $Q = -\bar k_m(\Delta a)\,D_\varepsilon(\delta + \Delta a\,n\cdot e_c;\
         b_0 + \Delta j_{bn}(\Delta a)/2)\,V$ with the phase-averaged stiffness $\bar k_m$.
+        With `da_max` (m), the geometry is evaluated at $\Delta a$ clipped to
+        $[-\Delta a_{max}, \Delta a_{max}]$ (the model's validity range; the solver reports a
+        state beyond it), so that no geometry check fails on a diverged state.
         """
         q = _f(q)
-        da = self.center_distance_offset(q)
+        da = _clip(self.center_distance_offset(q), da_max)
         V = self.projection(da)
         x = self.gap_coordinate(jnp.dot(V, q), da, V)
         b = self.backlash.b0 + 0.5 * backlash_change(self.geometry, da)
@@ -748,6 +795,7 @@ class GearMesh(eqx.Module):
         q: Float[ArrayLike, " 12"],
         qdot: Float[ArrayLike, " 12"],
         ramp: ScalarLike = 1.0,
+        da_max: ScalarLike | None = None,
     ) -> MeshForce:
         r"""Mesh force and the quantities behind it (MODEL.md §3.3).
 
@@ -769,6 +817,8 @@ class GearMesh(eqx.Module):
           mean, TE, runouts); 1 (the default) is the physical element. The solver ramps it
           from 0 to 1 during the start-up transient so that the slow modes are not kicked by
           suddenly switching on the excitation (`jaxgear.solve`).
+        - `da_max`: optional validity half-range of Δa, m: the geometry is evaluated at Δa
+          clipped to it (as in :meth:`mean_force`); `MeshForce.da` is the unclipped offset.
 
         **Returns:** a :class:`MeshForce`.
         """
@@ -776,15 +826,16 @@ class GearMesh(eqx.Module):
         ramp = _f(ramp)
 
         def x_and_b(t, q):
-            da = self.center_distance_offset(q)
+            da_q = self.center_distance_offset(q)
+            da = _clip(da_q, da_max)
             V = self.projection(da)
             delta = jnp.dot(V, q)
             e = ramp * self.transmission_error(t)
             # runout part of the half gap ramped (half_gap(t, 0) − b0 is the runout alone)
             b = self.half_gap(t, da) + (ramp - 1.0) * (self.half_gap(t, 0.0) - self.backlash.b0)
-            return (self.gap_coordinate(delta, da, V) - e, b), (da, V, delta, e)
+            return (self.gap_coordinate(delta, da, V) - e, b), (da, da_q, V, delta, e)
 
-        (x, b), (xdot, bdot), (da, V, delta, e) = jax.jvp(
+        (x, b), (xdot, bdot), (da, da_q, V, delta, e) = jax.jvp(
             x_and_b, (t, q), (jnp.ones_like(t), qdot), has_aux=True
         )
         delta_m = smooth_dead_zone(x, b, self.eps)
@@ -804,7 +855,7 @@ class GearMesh(eqx.Module):
             e=e,
             b=b,
             delta=delta,
-            da=da,
+            da=da_q,
             F_T=F_T,
             F_r=F_r,
             F_a=F_a,

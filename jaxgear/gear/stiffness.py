@@ -113,6 +113,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .geometry import GearPairGeometry, contact_points, operating_pressure_angle
+from .mesh import AbstractMeshStiffness
 
 __all__ = [
     "SAINSOT_COEFFS",
@@ -344,7 +345,7 @@ class MeshContacts(eqx.Module):
     slice_width: Float[Array, ""]
 
 
-class SlicedMeshStiffness(eqx.Module):
+class SlicedMeshStiffness(AbstractMeshStiffness):
     r"""Time-varying mesh stiffness by the potential-energy method and slicing (MODEL.md §3.4).
 
     Build with :func:`build_mesh_stiffness`. Call as `k = stiff(phase, da)`:
@@ -678,7 +679,7 @@ def _fourier(stiff, da, n_harmonics, n_phase):
 # --------------------------------------------------------------------------------------------
 
 
-class FourierMeshStiffness(eqx.Module):
+class FourierMeshStiffness(AbstractMeshStiffness):
     r"""A fitted, cheap-to-evaluate representation of a mesh stiffness model (run time).
 
     $$k_m(\varphi, \Delta a) = \sum_{j=0}^{J-1} T_j(\Delta a/\Delta a_{max})

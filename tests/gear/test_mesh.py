@@ -15,6 +15,7 @@ from helpers import central_difference, rel_err, tree_allclose
 
 from jaxgear.gear.geometry import backlash_change, backlash_change_linear, gear_pair
 from jaxgear.gear.mesh import (
+    AbstractMeshStiffness,
     Backlash,
     GearMesh,
     HarmonicError,
@@ -634,8 +635,8 @@ def test_jit_vmap_batch_equals_loop(helical):
         np.testing.assert_allclose(F_e, ref, rtol=1e-12)
 
 
-class _ConstantStiffness(eqx.Module):
-    """A user stiffness following the protocol, not derived from any jaxgear class."""
+class _ConstantStiffness(AbstractMeshStiffness):
+    """A user stiffness: a subclass of the abstract mesh stiffness defined outside jaxgear."""
 
     k: jax.Array
 
@@ -646,7 +647,7 @@ class _ConstantStiffness(eqx.Module):
         return self.k
 
 
-class _NoMean(eqx.Module):
+class _NotAStiffness(eqx.Module):
     def __call__(self, phase, da):
         return jnp.asarray(1e9)
 
@@ -734,8 +735,8 @@ def test_validation_errors(spur):
         gear_mesh(spur, st, zeta=0.1, I2=1.0, **kw)
     with pytest.raises(ValueError, match=r"I2=-1.0 must be finite and > 0"):
         gear_mesh(spur, st, zeta=0.1, I1=1.0, I2=-1.0, **kw)
-    with pytest.raises(ValueError, match=r"stiffness _NoMean has no method 'mean'"):
-        gear_mesh(spur, _NoMean(), **kw)
+    with pytest.raises(ValueError, match=r"stiffness must be an AbstractMeshStiffness .*got _NotAStiffness"):
+        gear_mesh(spur, _NotAStiffness(), **kw)
 
 
 def test_default_smoothing_width(spur):

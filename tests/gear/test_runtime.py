@@ -16,14 +16,14 @@ import numpy as np
 import pytest
 
 from jaxgear.gear.geometry import gear_pair
-from jaxgear.gear.mesh import Backlash, HarmonicError, gear_mesh
+from jaxgear.gear.mesh import AbstractMeshStiffness, Backlash, HarmonicError, gear_mesh
 from jaxgear.gear.runtime import RuntimeMesh
 
 DEG = math.pi / 180.0
 RPM = 2.0 * math.pi / 60.0
 
 
-class _DaStiffness(eqx.Module):
+class _DaStiffness(AbstractMeshStiffness):
     """A stiffness that depends on phase and centre-distance offset (exercises k'(Δa))."""
 
     k0: jax.Array
