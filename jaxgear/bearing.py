@@ -94,11 +94,13 @@ class AbstractBearing(eqx.Module):
 
 
 def _check_diagonal(owner: str, name: str, field_name: str, v) -> None:
+    # the shape is known under tracing too (checked inside jit/vmap as well); the values
+    # only when concrete
+    if jnp.shape(v) != (6,):
+        raise ValueError(f"{owner} {name!r}: {field_name} has shape {jnp.shape(v)}, expected (6,)")
     if isinstance(v, jax.core.Tracer):
-        return  # traced (inside jit/vmap): nothing concrete to check
+        return
     arr = np.asarray(v)
-    if arr.shape != (6,):
-        raise ValueError(f"{owner} {name!r}: {field_name} has shape {arr.shape}, expected (6,)")
     if np.any(arr < 0) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{owner} {name!r}: {field_name} = {arr.tolist()} must be finite and >= 0")
 

@@ -73,3 +73,23 @@ def test_validation_errors_name_field_and_value():
         _bearing(k=jnp.array([-1.0, 1, 1, 1, 1, 0]))
     with pytest.raises(ValueError, match=r"c = \[nan, .*must be finite"):
         _bearing(c=jnp.array([jnp.nan, 1, 1, 1, 1, 0]))
+
+
+def test_shape_checked_under_tracing_too():
+    import jax
+
+    with pytest.raises(ValueError, match=r"k has shape \(5,\), expected \(6,\)"):
+        jax.jit(lambda k: _bearing(k=k).k)(jnp.ones(5))
+    # values are only checked when concrete: a traced bearing with valid shapes builds
+    assert jax.jit(lambda k: _bearing(k=k).k.sum())(jnp.ones(6)) == 6.0
+
+
+def test_rigid_ground_bearing_uses_the_journal_only():
+    b = LinearBearing(name="g", k=jnp.array([5e8, 5e8, 0.0, 1e4, 1e4, 0.0]), c=jnp.zeros(6),
+                      shaft_dofs=(6, 7, 8, 9, 10, 11), casing_dofs=None)
+    q = jnp.arange(12.0) * 1e-6
+    np.testing.assert_allclose(np.asarray(b.load(q, jnp.zeros(12))),
+                               np.asarray(b.k) * np.arange(6, 12.0) * 1e-6, rtol=1e-15)
+    assert b.dofs == (6, 7, 8, 9, 10, 11) and b.load(q, q)[2] == 0.0  # floating: no axial load
+    K, C = b.linearise(jnp.zeros(6))
+    np.testing.assert_array_equal(np.asarray(K), np.diag(np.asarray(b.k)))
