@@ -117,17 +117,18 @@ class NumpyMesh:
 
         g = mesh.geometry
         st = mesh.stiffness
+        sc = float(mesh.stiffness_scale)  # E / E_ref of the element: stiffness ∝ E
         if isinstance(st, SlicedMeshStiffness):
             stiff = {
                 "kind": "sliced",
-                "c_h": float(hertz_compliance(st.E1, st.nu1, st.E2, st.nu2)),
+                "c_h": float(hertz_compliance(st.E1, st.nu1, st.E2, st.nu2)) / sc,
                 "w": float(st.smoothing),
                 # c_i(ρ) = S_E(ρ)/E + S_G(ρ)/G: both splines share the grid, so their
                 # coefficients combine into one table per gear (same values, half the work)
-                "coef1": _np(st.coef_E1) / float(st.E1)
-                + _np(st.coef_G1) / (float(st.E1) / (2.0 * (1.0 + float(st.nu1)))),
-                "coef2": _np(st.coef_E2) / float(st.E2)
-                + _np(st.coef_G2) / (float(st.E2) / (2.0 * (1.0 + float(st.nu2)))),
+                "coef1": (_np(st.coef_E1) / float(st.E1)
+                          + _np(st.coef_G1) / (float(st.E1) / (2.0 * (1.0 + float(st.nu1))))) / sc,
+                "coef2": (_np(st.coef_E2) / float(st.E2)
+                          + _np(st.coef_G2) / (float(st.E2) / (2.0 * (1.0 + float(st.nu2))))) / sc,
                 "rho0_1": float(st.rho0_1), "drho1": float(st.drho1),
                 "rho0_2": float(st.rho0_2), "drho2": float(st.drho2),
                 "s_window": float(st.s_window), "slice_pos": _np(st.slice_pos),
@@ -135,11 +136,11 @@ class NumpyMesh:
             }
         elif type(st).__name__ == "FourierMeshStiffness":
             # jaxgear.gear.stiffness.FourierMeshStiffness: Chebyshev in Δa × Fourier in φ
-            stiff = {"kind": "fourier", "c0": _np(st.c0), "a": _np(st.a), "b": _np(st.b),
-                         "da_max": float(st.da_max)}
+            stiff = {"kind": "fourier", "c0": _np(st.c0) * sc, "a": _np(st.a) * sc,
+                     "b": _np(st.b) * sc, "da_max": float(st.da_max)}
         elif isinstance(st, HarmonicMeshStiffness):
-            stiff = {"kind": "harmonic", "k_mean": float(st.k_mean), "amp": _np(st.amplitudes),
-                         "phase": _np(st.phases)}
+            stiff = {"kind": "harmonic", "k_mean": float(st.k_mean) * sc,
+                     "amp": _np(st.amplitudes) * sc, "phase": _np(st.phases)}
         else:
             raise ValueError(
                 f"scipy_baseline: mesh stiffness {type(st).__name__} has no NumPy version "
@@ -151,7 +152,7 @@ class NumpyMesh:
             rb2=float(g.rb2), ra1=float(g.ra1), ra2=float(g.ra2), beta_b=float(g.beta_b),
             p_bt=float(g.p_bt), face_width=float(g.b), gamma=float(mesh.gamma),
             flank=float(mesh.flank), f_m=float(mesh.f_m), f1=float(mesh.f1), f2=float(mesh.f2),
-            eps=float(mesh.eps), c_m=float(mesh.c_m),
+            eps=float(mesh.eps), c_m=float(mesh.damping),
             te_amp=_np(e.amplitudes), te_phase=_np(e.phases),
             te_run=_np([e.runout1, e.runout2]), te_run_phase=_np([e.runout1_phase, e.runout2_phase]),
             b0=float(bl.b0), b_run=_np([bl.runout1, bl.runout2]),

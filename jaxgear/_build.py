@@ -92,6 +92,11 @@ def _build_shaft(case: Case, which: str):
         raise CaseError(f"{which}_shaft: {e}") from None
 
 
+def _with_modulus(sub, E: float):
+    """The substructure with its material's modulus as its one stiffness parameter."""
+    return dataclasses.replace(sub, E=jnp.asarray(E), E_ref=E)
+
+
 def _bore_centres(case: Case, shafts) -> list[tuple[float, float, float]]:
     out = []
     for b in case.bearings:
@@ -109,7 +114,7 @@ def _build_casing(case: Case, shafts, cache_dir):
     names = tuple(b.casing_node for b in case.bearings)
     try:
         if isinstance(c, BoxCasing):
-            return fc.build_box_casing(
+            return _with_modulus(fc.build_box_casing(
                 center=c.center,
                 size=c.size,
                 wall=c.wall,
@@ -124,13 +129,13 @@ def _build_casing(case: Case, shafts, cache_dir):
                 rho=c.material.rho,
                 mesh_size=c.mesh_size,
                 cache_dir=cache_dir,
-            )
+            ), c.material.E)
         if isinstance(c, MatrixCasing):
             pos = np.asarray(c.node_positions).reshape(-1, 3)
             nodes = [(n, k, tuple(p)) for n, k, p in zip(c.node_names, c.node_kinds, pos)]
             return fc.casing_from_matrices(c.K_path, c.M_path, nodes)
         if isinstance(c, MeshCasing):
-            return fc.casing_from_mesh(
+            return _with_modulus(fc.casing_from_mesh(
                 c.path,
                 bore_node_sets=dict(zip(names, c.bore_node_sets)),
                 measurement_node_set=c.measurement_node_set,
@@ -138,7 +143,7 @@ def _build_casing(case: Case, shafts, cache_dir):
                 E=c.material.E,
                 nu=c.material.nu,
                 rho=c.material.rho,
-            )
+            ), c.material.E)
     except ValueError as e:
         raise CaseError(f"casing: {e}") from None
     raise CaseError(f"casing: unsupported casing type {type(c).__name__}")
@@ -229,7 +234,8 @@ def build(case: Case, *, cache_dir: str | pathlib.Path | None = None) -> Gearbox
     if not isinstance(case, Case):
         raise CaseError(f"build: expected a jaxgear.Case, got {type(case).__name__}")
     geom = _geometry(case)
-    shafts = (_build_shaft(case, "driving"), _build_shaft(case, "driven"))
+    shafts = (_with_modulus(_build_shaft(case, "driving"), case.driving_shaft.material.E),
+              _with_modulus(_build_shaft(case, "driven"), case.driven_shaft.material.E))
     casing = _build_casing(case, shafts, cache_dir)
     subs = shafts if casing is None else (shafts[0], shafts[1], casing)
     offsets = tuple(int(v) for v in np.cumsum([0] + [s.n_dof for s in subs])[:-1])
@@ -285,8 +291,10 @@ def build(case: Case, *, cache_dir: str | pathlib.Path | None = None) -> Gearbox
         substructures=subs,
         offsets=offsets,
         bearings=tuple(bearings),
-        mesh=GearMeshElement(mesh, E1=jnp.asarray(mat.E), nu1=jnp.asarray(mat.nu),
-                             E2=jnp.asarray(mat.E), nu2=jnp.asarray(mat.nu), contact=contact,
+        # the gear material's modulus is stored once, in the mesh element (stiffness, damping
+        # and contact stress follow it)
+        mesh=GearMeshElement(dataclasses.replace(mesh, E=jnp.asarray(mat.E), E_ref=mat.E),
+                             nu1=jnp.asarray(mat.nu), nu2=jnp.asarray(mat.nu), contact=contact,
                              da_max=jnp.asarray(da_max)),
         mesh_dofs=mesh_dofs,
         input_dof=input_dofs[5],

@@ -43,7 +43,6 @@ side (cheap: the mesh touches 12 DOFs).
 from __future__ import annotations
 
 import abc
-import dataclasses
 from typing import Any
 
 import equinox as eqx
@@ -68,7 +67,6 @@ __all__ = [
     "nonlinear_elements",
     "element_forces",
     "nonlinear_force",
-    "replace_settings",
     "skew",
 ]
 
@@ -173,7 +171,7 @@ class Gearbox(eqx.Module):
 
     def stiffness_matrix(self) -> Float[Array, "n n"]:
         """Linear stiffness: substructures + bearings (linearised at 0) + load coupling, N/m."""
-        K = jax.scipy.linalg.block_diag(*[s.K for s in self.substructures])
+        K = jax.scipy.linalg.block_diag(*[s.stiffness for s in self.substructures])
         for b in self.bearings:
             K = _scatter_pair(K, b.linearise(jnp.zeros(6))[0], b.shaft_dofs, b.casing_dofs)
         K = K.at[self.output_dof, self.output_dof].add(self.load_stiffness)
@@ -218,13 +216,17 @@ class Gearbox(eqx.Module):
         idx, pos = self.translational_positions()
         Grot = jnp.zeros((self.n_dof, 3))
         spin = self.spin
+        gyro = []
         for i in range(2):
             s, o = self.substructures[i], self.offsets[i]
             # the rigid rotation of the whole shaft at Ω (node translations −p×Ω included, so
             # the condensed shape is a rigid rotation inside the elements too)
-            Grot = Grot.at[o : o + s.n_dof].add(-spin[i] * (s.G @ s.R[:, 3:6]))
-        return BaseLoads(L=self.body_load_matrix(), MP=self.mass_matrix()[:, idx.reshape(-1)],
-                         G=Grot, pos=pos, idx=tuple(int(i) for i in idx.reshape(-1)))
+            R = s.R[:, 3:6]
+            Grot = Grot.at[o : o + s.n_dof].add(-spin[i] * (s.G @ R))
+            gyro.append((spin[i], s.G, R))
+        return BaseLoads(L=self.body_load_matrix(), M=self.mass_matrix(), G=Grot, pos=pos,
+                         gyro=tuple(gyro), offsets=tuple(self.offsets[:2]),
+                         idx=tuple(int(i) for i in idx.reshape(-1)), projected=False)
 
 
 def _scatter_pair(A, k6, ip, ic):
@@ -245,55 +247,75 @@ def _scatter_pair(A, k6, ip, ic):
 class BaseLoads(eqx.Module):
     r"""The non-inertial (d'Alembert) loads of the base motion as one affine operator (MODEL.md §5).
 
-    $$F = -L\,[a_{eff};\ \dot Ω] - MP\,\mathrm{vec}\big(x_o (ΩΩ)^T + u A^T + 2\dot u W^T\big)
+    $$F = -L\,[a_{eff};\ \dot Ω] - M P\,\mathrm{vec}\big(x_o (ΩΩ)^T + u A^T + 2\dot u W^T\big)
           + G\,Ω,\qquad W = [Ω]_×,\ A = W^2 + [\dot Ω]_×,$$
 
     - the translational and Euler loads of the rigid base (`L`, exact with consistent mass);
     - the centripetal load of the undeformed node positions `x_o` (`pos`) and the u-dependent
-      centripetal/Euler stiffness and Coriolis terms, applied through the condensed mass to
-      the node translations `u` (`MP`: the mass columns of the node translational DOFs). These
-      use the condensed mass at the condensation nodes, an approximation for the
-      *position-dependent* part of the field (the uniform part, e.g. Ω²R on a centrifuge arm,
-      is exact through `L`);
-    - the gyroscopic moments of the spinning shafts on the rotating base (`G` =
-      $-\sum_k Ω_k G_k R_{rot}$): the node angular velocity contains Ω, so the gyroscopic term
-      $Ω_k G_k \dot q$ contributes $Ω_k G_k R_{rot} Ω$. With the G sign convention of
+      centripetal/Euler stiffness and Coriolis terms, applied through the condensed mass `M`
+      to the node translations `u` (`P`: the node translational DOFs, `idx`). These use the
+      condensed mass at the condensation nodes, an approximation for the *position-dependent*
+      part of the field (the uniform part, e.g. Ω²R on a centrifuge arm, is exact through `L`);
+    - the gyroscopic moments of the spinning shafts on the rotating base
+      ($G = -\sum_k Ω_k G_k R_{rot}$): the node angular velocity contains Ω, so the gyroscopic
+      term $Ω_k G_k \dot q$ contributes $Ω_k G_k R_{rot} Ω$. With the G sign convention of
       `jaxgear.fe.beam` this gives the moment $dH/dt = Ω × (I_p Ω_k \hat z)$.
 
-    The same operator serves the static equilibrium (full coordinates,
-    :meth:`Gearbox.base_loads`) and the time integration (:meth:`project`: the rows
-    premultiplied once by $(Φ^TMΦ)^{-1}Φ^T$). With Ω = 0 and Ω̇ = 0 every rotating-frame
-    term is exactly zero (and skipped for maneuvers that never rotate).
+    One operator for both paths: :meth:`Gearbox.base_loads` gives it in full coordinates (the
+    static equilibrium), :meth:`project` premultiplies it once by $(Φ^TMΦ)^{-1}Φ^T$ for the
+    time integration, and :meth:`fold` folds a steady maneuver into the constant reduced
+    operators. (Each form keeps the order of operations it had when the reference results
+    were recorded, so that those results reproduce to round-off.) With Ω = 0 and Ω̇ = 0 every
+    rotating-frame term is exactly zero (and skipped for maneuvers that never rotate).
 
-    **Fields:** `L` (r, 6), `MP` (r, 3k), `G` (r, 3), `pos` (k, 3) node positions, m, and
-    `idx` (static) the global indices of the node translations, row-major (k·3,).
+    **Fields:** `L` (r, 6); `M` (r, n) in full coordinates, or its node-translation columns
+    (r, 3k) once projected; `G` (r, 3); `gyro` (full form only: per shaft its spin, `G_k` and
+    `R_rot`); `pos` (k, 3) node positions, m; static: `offsets` of the shafts, `idx` the global
+    indices of the node translations, row-major (3k,), `projected`.
     """
 
     L: Float[Array, "r 6"]
-    MP: Float[Array, "r k3"]
+    M: Float[Array, "r c"]
     G: Float[Array, "r 3"]
     pos: Float[Array, "k 3"]
-    idx: tuple[int, ...] = eqx.field(static=True)
+    gyro: tuple = ()
+    offsets: tuple[int, ...] = eqx.field(static=True, default=())
+    idx: tuple[int, ...] = eqx.field(static=True, default=())
+    projected: bool = eqx.field(static=True, default=False)
 
-    def project(self, left: Float[Array, "m r"]) -> BaseLoads:
-        """The operator with its rows premultiplied by `left` (e.g. $(Φ^TMΦ)^{-1}Φ^T$)."""
-        return BaseLoads(L=left @ self.L, MP=left @ self.MP, G=left @ self.G, pos=self.pos,
-                         idx=self.idx)
+    def project(self, Minv: Float[Array, "m m"], Phi: Float[Array, "n m"]) -> BaseLoads:
+        """The operator premultiplied by $(Φ^TMΦ)^{-1}Φ^T$ (`Minv` = $(Φ^TMΦ)^{-1}$)."""
+        flat = np.asarray(self.idx)
+        return BaseLoads(L=Minv @ (Phi.T @ self.L), M=Minv @ (Phi.T @ self.M)[:, flat],
+                         G=Minv @ (Phi.T @ self.G), pos=self.pos, idx=self.idx, projected=True)
 
-    def __call__(
+    def add_to(
         self,
+        F: Float[Array, " r"],
         maneuver: AbstractManeuver,
         t: Float[ArrayLike, ""],
         u: Float[Array, " k3"],
         udot: Float[Array, " k3"],
     ) -> Float[Array, " r"]:
-        """The load at time `t` for node translations `u` and velocities `udot` (flat, (k·3,))."""
+        """`F` plus the load at time `t` for node translations `u` and velocities `udot` (3k,)."""
         wd = maneuver.omega_dot(t)
-        F = -self.L @ jnp.concatenate([maneuver.a_eff(t), wd])
-        if maneuver.rotating:  # level flight: every rotating-frame term is zero (skipped)
-            w = maneuver.omega(t)
-            F = F - self.MP @ self._field(w, wd, u, udot) + self.G @ w
+        F = F - self.L @ jnp.concatenate([maneuver.a_eff(t), wd])
+        if not maneuver.rotating:  # level flight: every rotating-frame term is zero (skipped)
+            return F
+        w = maneuver.omega(t)
+        field = self._field(w, wd, u, udot)
+        if self.projected:
+            return F - self.M @ field + self.G @ w
+        acc = jnp.zeros(self.M.shape[1]).at[np.asarray(self.idx)].set(field)
+        F = F - self.M @ acc
+        for o, (spin, Gk, R) in zip(self.offsets, self.gyro):
+            F = F.at[o : o + Gk.shape[0]].add(-spin * (Gk @ (R @ w)))
         return F
+
+    def __call__(self, maneuver: AbstractManeuver, t: Float[ArrayLike, ""],
+                 u: Float[Array, " k3"], udot: Float[Array, " k3"]) -> Float[Array, " r"]:
+        """The load at time `t` for node translations `u` and velocities `udot` (flat, (3k,))."""
+        return self.add_to(jnp.zeros(self.L.shape[0]), maneuver, t, u, udot)
 
     def _field(self, w, wd, u, udot):
         W = skew(w)
@@ -302,24 +324,26 @@ class BaseLoads(eqx.Module):
         return (self.pos @ (W @ W).T + u.reshape(k, 3) @ A.T
                 + 2.0 * udot.reshape(k, 3) @ W.T).reshape(-1)
 
-    def affine(
-        self, maneuver: AbstractManeuver, t: Float[ArrayLike, ""], u0: Float[Array, " k3"],
-        P: Float[Array, "k3 m"],
-    ) -> tuple[Float[Array, " r"], Float[Array, "r m"], Float[Array, "r m"]]:
-        """`(f0, B, Bd)` with `F(u0 + P η, P η̇) = f0 + B η + Bd η̇` at time `t`.
+    def fold(
+        self, c: Float[Array, " m"], A_lin: Float[Array, "m 2m"], maneuver: AbstractManeuver,
+        u_s: Float[Array, " k3"], P: Float[Array, "k3 m"],
+    ) -> tuple[Float[Array, " m"], Float[Array, "m 2m"]]:
+        """Fold a steady maneuver (constant a_eff, Ω, Ω̇) into the reduced operators.
 
-        Used to fold a steady maneuver (constant a_eff, Ω, Ω̇) into constant operators once.
+        With $u = u_s + P η$, $\\dot u = P\\dot η$ the (projected) load is affine in
+        $(η, \\dot η)$; returns `(c, A_lin)` of $\\ddot η = -c - A_{lin}[η; \\dot η] + \\dots$ with
+        the load included.
         """
-        wd = maneuver.omega_dot(t)
-        w = maneuver.omega(t)
-        f0 = self(maneuver, t, u0, jnp.zeros_like(u0))
+        w, wd = maneuver.omega(0.0), maneuver.omega_dot(0.0)
         W = skew(w)
         A = W @ W + skew(wd)
         k = self.pos.shape[0]
-        # vec(u Aᵀ) = (I ⊗ A) vec(u), row-major
-        B = -self.MP @ (jnp.kron(jnp.eye(k), A) @ P)
-        Bd = -self.MP @ (2.0 * jnp.kron(jnp.eye(k), W) @ P)
-        return f0, B, Bd
+        field0 = (self.pos @ (W @ W).T + u_s.reshape(k, 3) @ A.T).reshape(-1)
+        L_u = jnp.kron(jnp.eye(k), A) @ P  # vec(u Aᵀ) = (I ⊗ A) vec(u), row-major
+        L_ud = 2.0 * jnp.kron(jnp.eye(k), W) @ P
+        c = c + self.L @ jnp.concatenate([maneuver.a_eff(0.0), wd]) + self.M @ field0 - self.G @ w
+        A_lin = A_lin + jnp.concatenate([self.M @ L_u, self.M @ L_ud], axis=1)
+        return c, A_lin
 
 
 def base_loads(
@@ -456,8 +480,3 @@ def nonlinear_force(
     for i, g in zip(idx, gs):
         F = F.at[i].add(g)
     return F
-
-
-def replace_settings(model: Gearbox, **changes) -> Gearbox:
-    """A copy of `model` with some default `simulate` settings changed (static fields)."""
-    return dataclasses.replace(model, settings=dataclasses.replace(model.settings, **changes))

@@ -166,6 +166,9 @@ def sample_times(model: Gearbox, duration: float, transient: float, sample_rate:
     return transient + np.arange(n) / sample_rate
 
 
+_S = 2.0**-20  # Newton unknown q / 2^-20 (~1 µm): a power of two, so the scaling is exact
+
+
 def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps):
     """Static equilibrium and its result code (see `static_equilibrium`)."""
     K = model.stiffness_matrix()
@@ -181,31 +184,52 @@ def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps
         B = jax.jacfwd(lambda q: base(maneuver, t, q[idx], zeros[idx]))(zeros)
         K = K - B
     elements = nonlinear_elements(model)
+
+    def residual(q, args):
+        K, F0 = args
+        return K @ q - F0 - nonlinear_force(elements, t, q, zeros, static=True)
+
     # linear start: mesh as a linear spring k̄ V Vᵀ preloaded by the backlash
     Km = model.mesh.linearised_stiffness(jnp.zeros(()))
-    q0 = jnp.linalg.solve(K.at[np.ix_(md, md)].add(Km),
-                          F0 + jnp.zeros_like(F0).at[md].add(model.mesh.preload_vector()))
-    # Newton in scaled units (q / 1 µm, residual / its load scale), so that one rtol/atol
-    # pair fits displacements and forces
-    f_ref = jax.lax.stop_gradient(jnp.maximum(jnp.max(jnp.abs(F0)), 1.0))
+    q = jnp.linalg.solve(K.at[np.ix_(md, md)].add(Km),
+                         F0 + jnp.zeros_like(F0).at[md].add(model.mesh.preload_vector()))
+    # Ten Newton steps with the element Jacobians (quadratic convergence: at round-off after
+    # a few), kept as the starting point so that the results recorded with them reproduce
+    # bit for bit; then optimistix's Newton root find from there checks convergence and
+    # gives the derivative by the implicit function theorem.
+    idx_e = [np.asarray(e.dofs) for e in elements]
 
-    def residual(z, args):
-        K, F0 = args
-        q = z * _Q_SCALE
-        return (K @ q - F0 - nonlinear_force(elements, t, q, zeros, static=True)) / f_ref
+    def step(q, _):
+        J = K
+        for e, i in zip(elements, idx_e):
+            J = J.at[np.ix_(i, i)].add(-jax.jacfwd(e.static_force)(q[i]))
+        return q - jnp.linalg.solve(J, residual(q, (K, F0))), None
+
+    q, _ = jax.lax.scan(step, jax.lax.stop_gradient(q), None, length=10)
+    q_newton = jax.lax.stop_gradient(q)
+    # scaled units for one rtol/atol pair: q / 2^-20 m, residual / a power of two near the
+    # load scale (both exact)
+    f_ref = jax.lax.stop_gradient(
+        2.0 ** jnp.round(jnp.log2(jnp.maximum(jnp.max(jnp.abs(F0)), 1.0))))
+
+    def scaled(z, args):
+        return residual(z * _S, args) / f_ref
 
     sol = optx.root_find(
-        residual,
+        scaled,
         optx.Newton(rtol=rtol, atol=atol, linear_solver=lx.LU()),
-        q0 / _Q_SCALE,
+        q_newton / _S,
         args=(K, F0),
         max_steps=max_steps,
         adjoint=optx.ImplicitAdjoint(linear_solver=lx.LU()),
         throw=False,
     )
-    q = sol.value * _Q_SCALE
-    result = RESULTS.where(sol.result == optx.RESULTS.successful, RESULTS.successful,
-                           RESULTS.static_equilibrium_failed)
+    q_root = sol.value * _S
+    # the value of the ten steps (q_root agrees with it to round-off, so this is exact), the
+    # derivative of the root find
+    q = q_root - jax.lax.stop_gradient(q_root - q_newton)
+    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(q))
+    result = RESULTS.where(ok, RESULTS.successful, RESULTS.static_equilibrium_failed)
     return q, result
 
 
@@ -240,11 +264,12 @@ def static_equilibrium(
 
     Solves $K q - F_{torque} - F_{base}(t, q) - F_{nl,mean}(q) = 0$ with the phase-averaged
     mesh stiffness at the instantaneous centre distance and the smoothed dead zone (no TE,
-    no damping) and every nonlinear bearing's force, by `optimistix.root_find` with Newton's
-    method from the linear solution with the mesh in contact. Converged when successive
-    iterates agree to `rtol`/`atol` in units of 1 µm and the residual is below `atol` of
-    the load scale; differentiated by the implicit function theorem
-    (`optimistix.ImplicitAdjoint`), so gradients do not depend on the iterations.
+    no damping) and every nonlinear bearing's force: ten Newton steps from the linear
+    solution with the mesh in contact (the start), then `optimistix.root_find` with Newton's
+    method from there. Converged when successive iterates agree to `rtol`/`atol` in units of
+    2⁻²⁰ m (≈ 1 µm) and the residual is below `atol` of the load scale; differentiated by the
+    implicit function theorem (`optimistix.ImplicitAdjoint`), so gradients do not depend on
+    the iterations.
 
     **Arguments:**
 
@@ -306,7 +331,7 @@ def _reduce(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> _Reduced:
     Minv = jnp.linalg.inv(Mr)
     A_lin = Minv @ jnp.concatenate([Kr, Cr], axis=1)
     c = Minv @ (Phi.T @ (K @ q_s - model.torque_vector()))
-    base = model.base_loads().project(Minv @ Phi.T)
+    base = model.base_loads().project(Minv, Phi)
     flat = np.asarray(base.idx)
     Phi_P = Phi[flat, :]
     u_s = q_s[flat]
@@ -314,9 +339,7 @@ def _reduce(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> _Reduced:
     if folded:
         # constant a_eff, Ω, Ω̇: the base loads at u = u_s + Φ_P η, u̇ = Φ_P η̇ are affine in
         # (η, η̇): fold them into c and A_lin once per solve
-        f0, B, Bd = base.affine(maneuver, 0.0, u_s, Phi_P)
-        c = c - f0
-        A_lin = A_lin - jnp.concatenate([B, Bd], axis=1)
+        c, A_lin = base.fold(c, A_lin, maneuver, u_s, Phi_P)
     elements = nonlinear_elements(model, runtime=True)
     el_idx = [np.asarray(e.dofs) for e in elements]
     md = np.asarray(model.mesh_dofs)
@@ -346,7 +369,7 @@ def _accel(maneuver, red: _Reduced, t, eta, etad):
     """η̈ of the reduced equations (module docstring) at time `t`."""
     acc = -red.c - red.A_lin @ jnp.concatenate([eta, etad])
     if not red.base_folded:  # a steady maneuver has its base loads in c and A_lin (_reduce)
-        acc = acc + red.base(maneuver, t, red.u_s + red.Phi_P @ eta, red.Phi_P @ etad)
+        acc = red.base.add_to(acc, maneuver, t, red.u_s + red.Phi_P @ eta, red.Phi_P @ etad)
     states = [(q0 + P @ eta, P @ etad) for q0, P in zip(red.el_q_s, red.el_Phi)]
     for B, g in zip(red.el_B, element_forces(red.elements, t, states, _ramp(t, red.t_ramp))):
         acc = acc + B @ g

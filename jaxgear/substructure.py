@@ -86,6 +86,11 @@ class ReducedSubstructure(eqx.Module):
     - `n_modes`: number of Craig–Bampton modal coordinates appended after the node DOFs.
     - `grounded`: whether the FE model was fixed somewhere (casing feet); a grounded
       substructure has no rigid-body modes.
+    - `E`, `E_ref`: Young's modulus of the substructure's material, Pa (optional), and the
+      modulus `K` was condensed at (static). The element stiffness of a Timoshenko beam or an
+      isotropic solid is linear in E at fixed Poisson ratio, and the Guyan / Craig–Bampton
+      shapes do not depend on its scale, so the condensed stiffness is exactly
+      `(E / E_ref) K` (:attr:`stiffness`): `E` is the one copy of the modulus.
     """
 
     name: str = eqx.field(static=True)
@@ -107,8 +112,12 @@ class ReducedSubstructure(eqx.Module):
     disk_Ip: Float[Array, " disks"]
     n_modes: int = eqx.field(static=True, default=0)
     grounded: bool = eqx.field(static=True, default=False)
+    E: Float[Array, ""] | None = None
+    E_ref: float | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
+        if (self.E is None) != (self.E_ref is None):
+            raise ValueError(f"ReducedSubstructure {self.name!r}: give both E and E_ref or neither")
         n = 6 * len(self.node_names) + self.n_modes
         if self.K.shape != (n, n):
             raise ValueError(
@@ -125,6 +134,11 @@ class ReducedSubstructure(eqx.Module):
     @property
     def n_dof(self) -> int:
         return 6 * len(self.node_names) + self.n_modes
+
+    @property
+    def stiffness(self) -> Float[Array, "n n"]:
+        """Condensed stiffness at the material's modulus, `(E / E_ref) K` (N/m, N/rad)."""
+        return self.K if self.E is None else (self.E / self.E_ref) * self.K
 
     @property
     def M(self) -> Float[Array, "n n"]:

@@ -271,3 +271,48 @@ def test_result_message():
     batch = jax.vmap(lambda x: jg.RESULTS.where(x > 0, jg.RESULTS.negative_backlash,
                                                 jg.RESULTS.successful))(jnp.array([-1.0, 1.0]))
     assert jg.result_message(batch).startswith("case 1: backlash half gap b < 0")
+
+
+def test_tree_at_on_E_equals_a_rebuild_and_has_a_gradient(coarse_case):
+    """Young's modulus is stored once per material: a tree_at on the shafts' and the gear
+    pair's E gives the model built from the case with those moduli (stiffness matrix, mesh
+    stiffness and damping, static equilibrium), and its gradient matches a central
+    difference."""
+    model = jg.build(coarse_case)
+    f = 1.15
+    c = coarse_case
+
+    def scaled(mat):
+        return dataclasses.replace(mat, E=f * mat.E)
+
+    case2 = dataclasses.replace(
+        c, driving_shaft=dataclasses.replace(c.driving_shaft, material=scaled(c.driving_shaft.material)),
+        driven_shaft=dataclasses.replace(c.driven_shaft, material=scaled(c.driven_shaft.material)),
+        gear_pair=dataclasses.replace(c.gear_pair, material=scaled(c.gear_pair.material)))
+    rebuilt = jg.build(case2)
+
+    def with_E(m, s):
+        return eqx.tree_at(lambda m: (m.substructures[0].E, m.substructures[1].E, m.mesh.mesh.E),
+                           m, (s * m.substructures[0].E, s * m.substructures[1].E,
+                               s * m.mesh.mesh.E))
+
+    m2 = with_E(model, f)
+    K2, Kr = np.asarray(m2.stiffness_matrix()), np.asarray(rebuilt.stiffness_matrix())
+    np.testing.assert_allclose(K2, Kr, rtol=0, atol=1e-10 * np.max(np.abs(Kr)))
+    for a, b in ((m2.mesh.mesh.mean_stiffness(0.0), rebuilt.mesh.mesh.mean_stiffness(0.0)),
+                 (m2.mesh.mesh.mesh_stiffness(0.3, 1e-5), rebuilt.mesh.mesh.mesh_stiffness(0.3, 1e-5)),
+                 (m2.mesh.mesh.damping, rebuilt.mesh.mesh.damping)):
+        np.testing.assert_allclose(float(a), float(b), rtol=1e-10)
+    man = jg.LevelFlight(20 * jg.G0)
+    q2, qr = jg.static_equilibrium(m2, man), jg.static_equilibrium(rebuilt, man)
+    np.testing.assert_allclose(np.asarray(q2), np.asarray(qr), rtol=0,
+                               atol=1e-9 * float(jnp.max(jnp.abs(qr))))
+
+    def dte(s):  # static mesh deflection along the flank normal: set by every E
+        q = jg.static_equilibrium(with_E(model, s), man)
+        return model.mesh.mesh.deflection(q[np.asarray(model.mesh_dofs)], 0.0)
+
+    g = jax.grad(dte)(jnp.asarray(1.0))
+    fd = central_difference(lambda s: float(dte(jnp.asarray(s))), 1.0, 1e-4)
+    assert float(g) < 0  # stiffer: less deflection
+    np.testing.assert_allclose(float(g), fd, rtol=1e-6)

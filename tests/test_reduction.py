@@ -70,3 +70,11 @@ def test_mean_contact_stress_matches_iso_6336_2(model):
     ref = float(sigma_H0(g, F_t, 206e9, 206e9, 0.3, 0.3))
     got = float(s["contact_stress_mean"])
     assert abs(got / ref - 1.0) < 0.10, f"mean sigma_H {got / 1e6:.1f} MPa vs ISO {ref / 1e6:.1f} MPa"
+
+
+def test_basis_holds_the_static_mesh_compliance(model):
+    """The static mesh correction vector puts the whole quasi-static mesh compliance
+    Vᵀ K⁻¹ V in the Ritz basis (docs/solver.md)."""
+    from jaxgear._build import mesh_flexibility_captured
+
+    assert abs(mesh_flexibility_captured(model) - 1.0) < 1e-6

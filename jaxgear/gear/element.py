@@ -80,8 +80,8 @@ class GearMeshElement(eqx.Module):
     **Fields:**
 
     - `mesh`: the reference element, :class:`jaxgear.gear.mesh.GearMesh`.
-    - `E1`, `nu1`, `E2`, `nu2`: Young's moduli (Pa) and Poisson ratios of pinion and wheel
-      (contact stress).
+    - `nu1`, `nu2`: Poisson ratios of pinion and wheel (contact stress; the Young's modulus is
+      the mesh's own `mesh.E`, its one copy).
     - `contact`: the contact-line length model (:class:`AbstractContactLength`).
     - `da_max`: half-range of the centre-distance offset over which the run-time fits (mesh
       stiffness, geometry series) hold, m; a state beyond it is reported by the solve
@@ -89,9 +89,7 @@ class GearMeshElement(eqx.Module):
     """
 
     mesh: GearMesh
-    E1: Float[Array, ""]
     nu1: Float[Array, ""]
-    E2: Float[Array, ""]
     nu2: Float[Array, ""]
     contact: AbstractContactLength
     da_max: Float[Array, ""]
@@ -104,7 +102,7 @@ class GearMeshElement(eqx.Module):
         """`k̄ b0 V`: the backlash preload of the linear starting guess of the static solve."""
         m = self.mesh
         V = m.projection(0.0)
-        return m.stiffness.mean(jnp.zeros(())) * m.backlash.b0 * V
+        return m.mean_stiffness(jnp.zeros(())) * m.backlash.b0 * V
 
     def linearised_stiffness(self, da: Float[ArrayLike, ""]) -> Float[Array, "12 12"]:
         """`k̄ V Vᵀ` at offset `da`, N/m."""
@@ -135,7 +133,7 @@ class GearMeshElement(eqx.Module):
         Fn = jnp.abs(f.F_n)
         loaded = (Fn > 0.0) & (L > 0.0)
         sigma = hertz_line_contact_stress(jnp.where(loaded, Fn, 1.0), jnp.where(loaded, L, 1.0),
-                                          rho, self.E1, self.nu1, self.E2, self.nu2)
+                                          rho, m.E, self.nu1, m.E, self.nu2)
         return {
             "stiffness": f.k_m,
             "dte": f.delta,

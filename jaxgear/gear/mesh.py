@@ -644,6 +644,12 @@ class GearMesh(eqx.Module):
     - `omega1`: pinion speed about $+z$, rad/s (its magnitude sets $f_1$, $f_2$, $f_m$).
     - `flank`: +1 when the driving torque on the pinion is along $+z$ (pinion driving
       counter-clockwise seen from $+z$, wheel clockwise), -1 for the reverse (static).
+    - `E`, `E_ref`: Young's modulus of the gear pair, Pa (optional; both gears of one
+      material), and the modulus the `stiffness` model and `c_m` were computed for (static).
+      Tooth bending, shear, foundation and Hertzian compliances all scale with 1/E, so the
+      element uses $k_m (E/E_{ref})$ and $c_m\sqrt{E/E_{ref}}$ ($c_m \propto \sqrt{\bar k_m}$):
+      `E` is the one copy of the modulus, and a `tree_at` on it changes the stiffness, the
+      damping and the contact stress together. `None`: the stiffness as given.
     """
 
     geometry: GearPairGeometry
@@ -655,9 +661,13 @@ class GearMesh(eqx.Module):
     gamma: Scalar = eqx.field(converter=_f)
     omega1: Scalar = eqx.field(converter=_f)
     flank: int = eqx.field(static=True, default=1)
+    E: Scalar | None = None
+    E_ref: float | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         name = "GearMesh"
+        if (self.E is None) != (self.E_ref is None):
+            raise ValueError(f"{name}: give both E and E_ref (Pa) or neither")
         _check_flank(self.flank)
         # bad input raises ValueError throughout jaxgear (not TypeError), hence the noqa
         if not isinstance(self.geometry, GearPairGeometry):
@@ -687,6 +697,26 @@ class GearMesh(eqx.Module):
             raise ValueError(f"{name}: eps={float(eps)!r} m (dead-zone smoothing) must be > 0")
         if c_m is not None and not float(c_m) >= 0.0:
             raise ValueError(f"{name}: c_m={float(c_m)!r} N*s/m (mesh damping) must be >= 0")
+
+    # ---- material scaling ----
+
+    @property
+    def stiffness_scale(self) -> Scalar | float:
+        """$E/E_{ref}$ (1 without a modulus)."""
+        return 1.0 if self.E is None else self.E / self.E_ref
+
+    def mesh_stiffness(self, phase: ScalarLike, da: ScalarLike) -> Scalar:
+        """$k_m(\\phi, \\Delta a)$ at the element's modulus, N/m."""
+        return self.stiffness(phase, da) * self.stiffness_scale
+
+    def mean_stiffness(self, da: ScalarLike) -> Scalar:
+        """Phase mean of the mesh stiffness at the element's modulus, N/m."""
+        return self.stiffness.mean(da) * self.stiffness_scale
+
+    @property
+    def damping(self) -> Scalar:
+        """Mesh damping at the element's modulus, $c_m\\sqrt{E/E_{ref}}$, N·s/m."""
+        return self.c_m if self.E is None else self.c_m * jnp.sqrt(self.stiffness_scale)
 
     # ---- operating speed ----
 
@@ -777,7 +807,7 @@ class GearMesh(eqx.Module):
         V = self.projection(da)
         x = self.gap_coordinate(jnp.dot(V, q), da, V)
         b = self.backlash.b0 + 0.5 * backlash_change(self.geometry, da)
-        return -self.stiffness.mean(da) * smooth_dead_zone(x, b, self.eps) * V
+        return -self.mean_stiffness(da) * smooth_dead_zone(x, b, self.eps) * V
 
     def transmission_error(self, t: ScalarLike) -> Scalar:
         """Static transmission error $e(t)$, m (:class:`HarmonicError`)."""
@@ -841,9 +871,9 @@ class GearMesh(eqx.Module):
         delta_m = smooth_dead_zone(x, b, self.eps)
         gate = smooth_contact_gate(x, b, self.eps)
         delta_m_dot = gate * xdot + _smooth_dead_zone_db(x, b, self.eps) * bdot
-        k_m = self.stiffness(self.mesh_phase(t), da)
-        k_m = k_m + (ramp - 1.0) * (k_m - self.stiffness.mean(da))
-        F_n = k_m * delta_m + self.c_m * delta_m_dot
+        k_m = self.mesh_stiffness(self.mesh_phase(t), da)
+        k_m = k_m + (ramp - 1.0) * (k_m - self.mean_stiffness(da))
+        F_n = k_m * delta_m + self.damping * delta_m_dot
         F_T, F_r, F_a = force_components(self.geometry, F_n, self.geometry.a_w + da)
         return MeshForce(
             F_n=F_n,
@@ -873,12 +903,12 @@ class GearMesh(eqx.Module):
         **Returns:** shape `(12, 12)`.
         """
         V = self.projection(da)
-        return self.stiffness.mean(_f(da)) * jnp.outer(V, V)
+        return self.mean_stiffness(_f(da)) * jnp.outer(V, V)
 
     def linearised_damping(self, da: ScalarLike = 0.0) -> Float[Array, "12 12"]:
         r"""Linearised (in-contact) mesh damping matrix $c_m V V^\top$, N·s/m."""
         V = self.projection(da)
-        return self.c_m * jnp.outer(V, V)
+        return self.damping * jnp.outer(V, V)
 
 
 def gear_mesh(

@@ -200,8 +200,7 @@ def _cos_and_rate(arr, t):
 
 
 def _module_stiffness(rt, phase, da):
-    st = rt.mesh.stiffness
-    return st(phase, da), st.mean(da)
+    return rt.mesh.mesh_stiffness(phase, da), rt.mesh.mean_stiffness(da)
 
 
 def _tabulated_stiffness(rt, phase, da):
@@ -218,7 +217,8 @@ def _tabulated_stiffness(rt, phase, da):
     h00, h10, h01, h11 = 2 * t3 - 3 * t2 + 1.0, t3 - 2 * t2 + tau, 3 * t2 - 2 * t3, t3 - t2
     gi = h00 * a0[0] + h01 * a1[0] + (h10 * a0[1] + h11 * a1[1]) / n
     T = st._cheb(da)
-    return T @ gi, T @ st.c0
+    scale = rt.mesh.stiffness_scale
+    return (T @ gi) * scale, (T @ st.c0) * scale
 
 
 def _evaluate(rt: RuntimeMesh, t, q, qd, ramp, partials: bool):
@@ -250,7 +250,8 @@ def _evaluate(rt: RuntimeMesh, t, q, qd, ramp, partials: bool):
         k, km = stiff(rt, phase, da)
     keff = ramp * k + (1.0 - ramp) * km
     Ddot = G * xdot + Db * bdot
-    F = keff * D + gm.c_m * Ddot
+    c_m = gm.damping
+    F = keff * D + c_m * Ddot
     g = -F * V
     if not partials:
         return g
@@ -262,8 +263,8 @@ def _evaluate(rt: RuntimeMesh, t, q, qd, ramp, partials: bool):
     dxdot_q = Vpqd * e_d + dad * Vp + dad * (Vppq + 2.0 * ncp + da * ncpp) * e_d
     dDdot_q = ((G_x * xdot + Db_x * bdot) * w + ((G_b * xdot + Db_b * bdot) * bgp) * e_d
                + G * dxdot_q + (Db * bgpp * dad) * e_d)
-    F_q = (keff_da * D) * e_d + keff * dD + gm.c_m * dDdot_q
-    F_qd = gm.c_m * dD
+    F_q = (keff_da * D) * e_d + keff * dD + c_m * dDdot_q
+    F_qd = c_m * dD
     return g, (V, Vp, F, F_q, F_qd)
 
 
