@@ -225,9 +225,9 @@ def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps
         throw=False,
     )
     q_root = sol.value * _S
-    # the value of the ten steps (q_root agrees with it to round-off, so this is exact), the
-    # derivative of the root find
-    q = q_root - jax.lax.stop_gradient(q_root - q_newton)
+    # the value of the ten steps (q_root agrees with it to round-off), the derivative of the
+    # root find: q_root − q_root is exactly 0 in the primal
+    q = q_newton + (q_root - jax.lax.stop_gradient(q_root))
     ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(q))
     result = RESULTS.where(ok, RESULTS.successful, RESULTS.static_equilibrium_failed)
     return q, result
