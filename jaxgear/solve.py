@@ -369,7 +369,11 @@ def _accel(maneuver, red: _Reduced, t, eta, etad):
     """η̈ of the reduced equations (module docstring) at time `t`."""
     acc = -red.c - red.A_lin @ jnp.concatenate([eta, etad])
     if not red.base_folded:  # a steady maneuver has its base loads in c and A_lin (_reduce)
-        acc = red.base.add_to(acc, maneuver, t, red.u_s + red.Phi_P @ eta, red.Phi_P @ etad)
+        if maneuver.rotating:  # the node translations enter the rotating-frame terms only
+            u, ud = red.u_s + red.Phi_P @ eta, red.Phi_P @ etad
+        else:
+            u = ud = red.u_s
+        acc = red.base.add_to(acc, maneuver, t, u, ud)
     states = [(q0 + P @ eta, P @ etad) for q0, P in zip(red.el_q_s, red.el_Phi)]
     for B, g in zip(red.el_B, element_forces(red.elements, t, states, _ramp(t, red.t_ramp))):
         acc = acc + B @ g
