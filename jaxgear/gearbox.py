@@ -325,9 +325,9 @@ class BaseLoads(eqx.Module):
                 + 2.0 * udot.reshape(k, 3) @ W.T).reshape(-1)
 
     def fold(
-        self, c: Float[Array, " m"], A_lin: Float[Array, "m 2m"], maneuver: AbstractManeuver,
+        self, c: Float[Array, " m"], A_lin: Float[Array, "m twom"], maneuver: AbstractManeuver,
         u_s: Float[Array, " k3"], P: Float[Array, "k3 m"],
-    ) -> tuple[Float[Array, " m"], Float[Array, "m 2m"]]:
+    ) -> tuple[Float[Array, " m"], Float[Array, "m twom"]]:
         """Fold a steady maneuver (constant a_eff, Ω, Ω̇) into the reduced operators.
 
         With $u = u_s + P η$, $\\dot u = P\\dot η$ the (projected) load is affine in
