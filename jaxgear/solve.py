@@ -557,16 +557,21 @@ def _result_code(model, red, sol_result, q, mesh_out) -> RESULTS:
 
 
 def _raise_on_failure(res: Response) -> Response:
-    """`throw=True`: raise with the one-line message of the first failure."""
+    """`throw=True`: raise with the one-line message of the first failure.
+
+    The check is attached to the (small) step count, not to the time histories, so that it
+    costs nothing in proportion to the output size.
+    """
     names = ("max_steps_reached", "dt_min_reached", "max_steps_rejected", "internal_error",
              "static_equilibrium_failed", "nonfinite_state", "center_distance_out_of_range",
              "negative_mesh_stiffness", "negative_contact_length", "negative_backlash")
-    q = res.q
-    for name in names:
-        code = getattr(RESULTS, name)
-        q = eqx.error_if(q, res.result == code, "jaxgear.simulate: " + " ".join(RESULTS[code].split()))
-    q = eqx.error_if(q, res.result != RESULTS.successful, "jaxgear.simulate: the solve failed")
-    return eqx.tree_at(lambda r: r.q, res, q)
+    codes = [getattr(RESULTS, name) for name in names]
+    msgs = tuple("jaxgear.simulate: " + " ".join(RESULTS[c].split()) for c in codes)
+    msgs = msgs + ("jaxgear.simulate: the solve failed",)
+    hit = jnp.stack([res.result == c for c in codes], axis=-1)
+    index = jnp.where(jnp.any(hit, axis=-1), jnp.argmax(hit, axis=-1), len(codes))
+    steps = eqx.branched_error_if(res.num_steps, res.result != RESULTS.successful, index, msgs)
+    return eqx.tree_at(lambda r: r.num_steps, res, steps)
 
 
 def _postprocess(model, maneuver, red, ts, eta, etad, sol) -> Response:
