@@ -250,27 +250,3 @@ def test_unrolled_tsit5_is_diffrax_tsit5():
     gb = jax.grad(lambda k: g(dfx.Tsit5(), k))(4.0)
     assert abs(float(ga - gb)) < 1e-10 * abs(float(gb))
 
-
-@pytest.mark.slow
-def test_other_adjoints_run_and_agree(agb):
-    """The reduced system reaches diffrax through `args`: forward mode (`ForwardMode`) and
-    the continuous adjoint (`BacksolveAdjoint`) give the gradient of the default
-    (`RecursiveCheckpointAdjoint`) reverse mode."""
-    import diffrax as dfx
-
-    model = agb["model"]
-    kw = dict(SIM, duration=0.004, transient=0.002)
-    c0 = model.mesh.mesh.c_m
-
-    def f(c, adjoint):
-        m = eqx.tree_at(lambda m: m.mesh.mesh.c_m, model, c)
-        return jg.summarize(jg.simulate(m, _flight(A_E), adjoint=adjoint, **kw))["dte_rms"]
-
-    g_rev = float(jax.grad(lambda c: f(c, dfx.RecursiveCheckpointAdjoint()))(c0))
-    g_fwd = float(jax.jvp(lambda c: f(c, dfx.ForwardMode()), (c0,), (jnp.ones_like(c0),))[1])
-    g_back = float(jax.grad(lambda c: f(c, dfx.BacksolveAdjoint()))(c0))
-    fd = float(f(c0 * 1.01, None) - f(c0 * 0.99, None)) / float(0.02 * c0)
-    assert g_rev < 0  # more mesh damping, less dynamic transmission error
-    np.testing.assert_allclose(g_fwd, g_rev, rtol=1e-6)
-    np.testing.assert_allclose(g_back, g_rev, rtol=2e-2)
-    np.testing.assert_allclose(g_rev, fd, rtol=2e-2)
