@@ -149,7 +149,7 @@ def test_new_bearing_through_simulate_sweep_and_grad(cubic):
     # difference through the static equilibrium in test_gradient_through_the_new_bearing;
     # a central difference of this 4 ms adaptive solve is too noisy to compare at 1e-3)
     g = jax.grad(f)(jnp.asarray(K3))
-    assert np.isfinite(float(g)) and float(g) > 0.0  # harder bearings carry more of the load
+    assert np.isfinite(float(g)) and float(g) > 0.0  # the sign of the central difference (7e-20)
 
 
 def _floating_rigid_case(case):
