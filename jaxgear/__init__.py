@@ -22,7 +22,10 @@ __version__ = "0.1.0"
 
 # public name -> the module (relative to jaxgear) that defines it
 _EXPORTS: dict[str, str] = {
+    "AbstractBearing": ".bearing",
     "LinearBearing": ".bearing",
+    "RESULTS": ".results",
+    "result_message": ".results",
     "Bearing": ".case",
     "BearingSpec": ".case",
     "CasingSpec": ".case",
@@ -43,7 +46,7 @@ _EXPORTS: dict[str, str] = {
     "load_case": ".casefile",
     "save_case": ".casefile",
     "Gearbox": ".gearbox",
-    "build": ".gearbox",
+    "build": "._build",
     "AbstractManeuver": ".maneuver",
     "GeneralManeuver": ".maneuver",
     "LevelFlight": ".maneuver",
@@ -75,12 +78,13 @@ _EXPORTS: dict[str, str] = {
 
 # subpackages and modules reachable as attributes (`jg.cases.agb()`, `jg.metrics`, ...)
 _SUBMODULES = ("cases", "case", "casefile", "metrics", "io", "plot", "units", "solve", "sweep",
-               "gearbox", "maneuver", "bearing", "sensitivity", "design", "substructure", "fe", "gear",
-               "study", "sampling")
+               "gearbox", "maneuver", "bearing", "sensitivity", "design", "substructure", "fe",
+               "gear", "results", "study", "sampling")
 
 __all__ = [
     "G0",
     "SUMMARY_NAMES",
+    "AbstractBearing",
     "AbstractManeuver",
     "Bearing",
     "BearingSpec",
@@ -103,6 +107,7 @@ __all__ = [
     "MeshCasing",
     "Node",
     "Operating",
+    "RESULTS",
     "ReducedSubstructure",
     "Response",
     "RotatingBase",
@@ -122,6 +127,7 @@ __all__ = [
     "open_study",
     "optimize",
     "read_spec",
+    "result_message",
     "save_case",
     "sensitivities",
     "simulate",
@@ -163,6 +169,8 @@ sys.modules[__name__].__class__ = _Package
 
 if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from . import cases as cases
+    from ._build import build as build
+    from .bearing import AbstractBearing as AbstractBearing
     from .bearing import LinearBearing as LinearBearing
     from .case import Bearing as Bearing
     from .case import BoxCasing as BoxCasing
@@ -187,7 +195,6 @@ if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from .design import EnvelopeObjective as EnvelopeObjective
     from .design import optimize as optimize
     from .gearbox import Gearbox as Gearbox
-    from .gearbox import build as build
     from .io import enable_compilation_cache as enable_compilation_cache
     from .maneuver import AbstractManeuver as AbstractManeuver
     from .maneuver import GeneralManeuver as GeneralManeuver
@@ -200,6 +207,8 @@ if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from .sensitivity import Sensitivities as Sensitivities
     from .sensitivity import envelope_sensitivities as envelope_sensitivities
     from .sensitivity import sensitivities as sensitivities
+    from .results import RESULTS as RESULTS
+    from .results import result_message as result_message
     from .solve import Response as Response
     from .solve import simulate as simulate
     from .solve import static_equilibrium as static_equilibrium

@@ -476,7 +476,7 @@ def _progress(args) -> bool:
 
 def _build(case, source, stages):
     from .case import CaseError
-    from .gearbox import build
+    from ._build import build
 
     stages.start(f"building the model of {source}")
     try:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 DOF_NAMES = ("ux", "uy", "uz", "rx", "ry", "rz")
 
@@ -29,6 +29,36 @@ NODE_KINDS = (
     "geometric_feature",
     "measurement",
 )
+
+
+def rigid_body_vectors(positions: Float[ArrayLike, "nodes 3"]) -> Float[Array, "n6 6"]:
+    """Rigid-body motion vectors of 6-DOF nodes about the origin (MODEL.md §2.3, §5).
+
+    Column `k < 3` is a unit translation along axis `k`; column `3 + k` is a unit rotation
+    `ω = e_k` about the origin, which moves a node at `p` by $\\omega \\times p = -[p]_\\times
+    \\omega$ and sets its rotational DOFs to $\\omega$. The one definition used by the
+    build-time condensation (`jaxgear.fe.condense`) and the run-time base loads.
+
+    **Arguments:**
+
+    - `positions`: node positions, m, shape `(n_nodes, 3)` (NumPy or JAX).
+
+    **Returns:** `R`, shape `(6 n_nodes, 6)` (translation columns dimensionless, rotation
+    columns m/rad in the translational rows).
+    """
+    p = jnp.asarray(positions, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"positions must have shape (n_nodes, 3), got {p.shape}")
+    n = p.shape[0]
+    z = jnp.zeros(n)
+    # -[p]x per node, (n, 3, 3)
+    px = jnp.stack([jnp.stack([z, p[:, 2], -p[:, 1]], -1),
+                    jnp.stack([-p[:, 2], z, p[:, 0]], -1),
+                    jnp.stack([p[:, 1], -p[:, 0], z], -1)], axis=1)
+    eye = jnp.broadcast_to(jnp.eye(3), (n, 3, 3))
+    top = jnp.concatenate([eye, px], axis=2)
+    bot = jnp.concatenate([jnp.zeros((n, 3, 3)), eye], axis=2)
+    return jnp.concatenate([top, bot], axis=1).reshape(6 * n, 6)
 
 
 class ReducedSubstructure(eqx.Module):
@@ -56,6 +86,11 @@ class ReducedSubstructure(eqx.Module):
     - `n_modes`: number of Craig–Bampton modal coordinates appended after the node DOFs.
     - `grounded`: whether the FE model was fixed somewhere (casing feet); a grounded
       substructure has no rigid-body modes.
+    - `E`, `E_ref`: Young's modulus of the substructure's material, Pa (optional), and the
+      modulus `K` was condensed at (static). The element stiffness of a Timoshenko beam or an
+      isotropic solid is linear in E at fixed Poisson ratio, and the Guyan / Craig–Bampton
+      shapes do not depend on its scale, so the condensed stiffness is exactly
+      `(E / E_ref) K` (:attr:`stiffness`): `E` is the one copy of the modulus.
     """
 
     name: str = eqx.field(static=True)
@@ -77,8 +112,12 @@ class ReducedSubstructure(eqx.Module):
     disk_Ip: Float[Array, " disks"]
     n_modes: int = eqx.field(static=True, default=0)
     grounded: bool = eqx.field(static=True, default=False)
+    E: Float[Array, ""] | None = None
+    E_ref: float | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
+        if (self.E is None) != (self.E_ref is None):
+            raise ValueError(f"ReducedSubstructure {self.name!r}: give both E and E_ref or neither")
         n = 6 * len(self.node_names) + self.n_modes
         if self.K.shape != (n, n):
             raise ValueError(
@@ -95,6 +134,11 @@ class ReducedSubstructure(eqx.Module):
     @property
     def n_dof(self) -> int:
         return 6 * len(self.node_names) + self.n_modes
+
+    @property
+    def stiffness(self) -> Float[Array, "n n"]:
+        """Condensed stiffness at the material's modulus, `(E / E_ref) K` (N/m, N/rad)."""
+        return self.K if self.E is None else (self.E / self.E_ref) * self.K
 
     @property
     def M(self) -> Float[Array, "n n"]:
@@ -115,6 +159,18 @@ class ReducedSubstructure(eqx.Module):
     def L(self) -> Float[Array, "n 6"]:
         """Condensed body-load influence: inertial load of base acceleration `a` is `-L a`."""
         return self.density_scale * self.L_base + jnp.einsum("d,dij->ij", self.disk_mass, self.Lt)
+
+    @property
+    def R(self) -> Float[Array, "n 6"]:
+        """Rigid-body vectors of this substructure's DOFs about the body origin (modal rows 0)."""
+        R = rigid_body_vectors(self.node_positions)
+        return jnp.concatenate([R, jnp.zeros((self.n_modes, 6))], axis=0)
+
+    @property
+    def body_load(self) -> Float[Array, "n 6"]:
+        """Body-load influence used by the gearbox: `M R` for a free substructure (exact for
+        Guyan and Craig–Bampton, with the disks' rotary inertia), `L` for a grounded one."""
+        return self.L if self.grounded else self.M @ self.R
 
     def node_index(self, name: str) -> int:
         """Index of the condensation node called `name` (raises ValueError if absent)."""

@@ -60,6 +60,7 @@ $a_w + \Delta a(q)$ (through $\alpha_{wt}$ and $r_{wk}$); in the body frame it d
 rotate with the base.
 """
 
+import abc
 import math
 
 import equinox as eqx
@@ -76,6 +77,9 @@ from .geometry import (
 )
 
 __all__ = [
+    "AbstractBacklash",
+    "AbstractMeshStiffness",
+    "AbstractTransmissionError",
     "Backlash",
     "GearMesh",
     "HarmonicError",
@@ -118,6 +122,10 @@ def _check_finite(owner: str, name: str, x) -> None:
     if v is not None and not np.all(np.isfinite(v)):
         shown = float(v) if v.ndim == 0 else v.tolist()
         raise ValueError(f"{owner}: {name}={shown!r} must be finite")
+
+
+def _clip(da, da_max):
+    return da if da_max is None else jnp.clip(da, -da_max, da_max)
 
 
 def _check_flank(flank) -> None:
@@ -356,7 +364,43 @@ def mesh_damping(
 # --------------------------------------------------------------------------------------------
 
 
-class HarmonicMeshStiffness(eqx.Module):
+class AbstractMeshStiffness(eqx.Module):
+    """A time-varying mesh stiffness model: $k_m(\\phi, \\Delta a)$ and its phase mean, N/m.
+
+    Subclasses implement `__call__(phase, da)` (mesh phase in cycles, centre-distance offset
+    in m) and `mean(da)`; see :class:`HarmonicMeshStiffness` and
+    :mod:`jaxgear.gear.stiffness`.
+    """
+
+    @abc.abstractmethod
+    def __call__(self, phase: ScalarLike, da: ScalarLike) -> Scalar:
+        """Mesh stiffness, N/m."""
+
+    @abc.abstractmethod
+    def mean(self, da: ScalarLike) -> Scalar:
+        """Mean of the mesh stiffness over one mesh cycle, N/m."""
+
+
+class AbstractTransmissionError(eqx.Module):
+    """A static transmission error $e(t)$ along the flank normal, m (MODEL.md §3.3)."""
+
+    @abc.abstractmethod
+    def __call__(self, t: ScalarLike, f_m: ScalarLike, f1: ScalarLike, f2: ScalarLike) -> Scalar:
+        """$e(t)$, m, for mesh / pinion / wheel frequencies in Hz."""
+
+
+class AbstractBacklash(eqx.Module):
+    """A backlash half gap $b(t, \\Delta a)$ along the flank normal, m (MODEL.md §3.3)."""
+
+    b0: eqx.AbstractVar[Scalar]
+
+    @abc.abstractmethod
+    def __call__(self, t: ScalarLike, da: ScalarLike, geometry: GearPairGeometry,
+                 f1: ScalarLike, f2: ScalarLike) -> Scalar:
+        """Half gap, m, at time `t` (s) and centre-distance offset `da` (m)."""
+
+
+class HarmonicMeshStiffness(AbstractMeshStiffness):
     r"""Mesh stiffness as a mean plus harmonics of the mesh phase (MODEL.md §3.4).
 
     $$k_m(\phi, \Delta a) = \bar k + \sum_{j=1}^{H} K_j\cos(2\pi j\phi + \varphi_j),$$
@@ -407,7 +451,7 @@ class HarmonicMeshStiffness(eqx.Module):
         return self.k_mean
 
 
-class HarmonicError(eqx.Module):
+class HarmonicError(AbstractTransmissionError):
     r"""Static (unloaded, geometric) transmission error along the flank normal (MODEL.md §3.3).
 
     $$e(t) = \sum_{k=1}^{H} A_k\cos(2\pi k f_m t + \varphi_k)
@@ -468,7 +512,7 @@ class HarmonicError(eqx.Module):
         return mesh + run1 + run2
 
 
-class Backlash(eqx.Module):
+class Backlash(AbstractBacklash):
     r"""Backlash half gap along the flank normal (MODEL.md §3.3).
 
     $$b(t, \Delta a) = b_0 + r_1\cos(2\pi f_1 t + \psi_1) + r_2\cos(2\pi f_2 t + \psi_2)
@@ -600,10 +644,16 @@ class GearMesh(eqx.Module):
     - `omega1`: pinion speed about $+z$, rad/s (its magnitude sets $f_1$, $f_2$, $f_m$).
     - `flank`: +1 when the driving torque on the pinion is along $+z$ (pinion driving
       counter-clockwise seen from $+z$, wheel clockwise), -1 for the reverse (static).
+    - `E`, `E_ref`: Young's modulus of the gear pair, Pa (optional; both gears of one
+      material), and the modulus the `stiffness` model and `c_m` were computed for (static).
+      Tooth bending, shear, foundation and Hertzian compliances all scale with 1/E, so the
+      element uses $k_m (E/E_{ref})$ and $c_m\sqrt{E/E_{ref}}$ ($c_m \propto \sqrt{\bar k_m}$):
+      `E` is the one copy of the modulus, and a `tree_at` on it changes the stiffness, the
+      damping and the contact stress together. `None`: the stiffness as given.
     """
 
     geometry: GearPairGeometry
-    stiffness: eqx.Module
+    stiffness: eqx.Module  # an AbstractMeshStiffness (checked in __check_init__)
     error: HarmonicError
     backlash: Backlash
     eps: Scalar = eqx.field(converter=_f)
@@ -611,21 +661,24 @@ class GearMesh(eqx.Module):
     gamma: Scalar = eqx.field(converter=_f)
     omega1: Scalar = eqx.field(converter=_f)
     flank: int = eqx.field(static=True, default=1)
+    E: Scalar | None = None
+    E_ref: float | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         name = "GearMesh"
+        if (self.E is None) != (self.E_ref is None):
+            raise ValueError(f"{name}: give both E and E_ref (Pa) or neither")
         _check_flank(self.flank)
         # bad input raises ValueError throughout jaxgear (not TypeError), hence the noqa
         if not isinstance(self.geometry, GearPairGeometry):
             raise ValueError(  # noqa: TRY004
                 f"{name}: geometry must be a GearPairGeometry, got {type(self.geometry).__name__}"
             )
-        for meth in ("__call__", "mean"):
-            if not callable(getattr(self.stiffness, meth, None)):
-                raise ValueError(  # noqa: TRY004
-                    f"{name}: stiffness {type(self.stiffness).__name__} has no method {meth!r}; "
-                    "it must provide __call__(phase, da) and mean(da) (N/m)"
-                )
+        if not isinstance(self.stiffness, AbstractMeshStiffness):
+            raise ValueError(  # noqa: TRY004
+                f"{name}: stiffness must be an AbstractMeshStiffness (__call__(phase, da) and "
+                f"mean(da), N/m), got {type(self.stiffness).__name__}"
+            )
         if not isinstance(self.error, HarmonicError):
             raise ValueError(  # noqa: TRY004
                 f"{name}: error must be a HarmonicError, got {type(self.error).__name__}"
@@ -644,6 +697,26 @@ class GearMesh(eqx.Module):
             raise ValueError(f"{name}: eps={float(eps)!r} m (dead-zone smoothing) must be > 0")
         if c_m is not None and not float(c_m) >= 0.0:
             raise ValueError(f"{name}: c_m={float(c_m)!r} N*s/m (mesh damping) must be >= 0")
+
+    # ---- material scaling ----
+
+    @property
+    def stiffness_scale(self) -> Scalar | float:
+        """$E/E_{ref}$ (1 without a modulus)."""
+        return 1.0 if self.E is None else self.E / self.E_ref
+
+    def mesh_stiffness(self, phase: ScalarLike, da: ScalarLike) -> Scalar:
+        """$k_m(\\phi, \\Delta a)$ at the element's modulus, N/m."""
+        return self.stiffness(phase, da) * self.stiffness_scale
+
+    def mean_stiffness(self, da: ScalarLike) -> Scalar:
+        """Phase mean of the mesh stiffness at the element's modulus, N/m."""
+        return self.stiffness.mean(da) * self.stiffness_scale
+
+    @property
+    def damping(self) -> Scalar:
+        """Mesh damping at the element's modulus, $c_m\\sqrt{E/E_{ref}}$, N·s/m."""
+        return self.c_m if self.E is None else self.c_m * jnp.sqrt(self.stiffness_scale)
 
     # ---- operating speed ----
 
@@ -719,18 +792,22 @@ class GearMesh(eqx.Module):
         """
         return _f(delta) + _f(da) * jnp.dot(V[0:3], self.e_c)
 
-    def mean_force(self, q: Float[ArrayLike, " 12"]) -> Float[Array, " 12"]:
+    def mean_force(self, q: Float[ArrayLike, " 12"],
+                   da_max: ScalarLike | None = None) -> Float[Array, " 12"]:
         r"""Generalised force of the mean mesh (static equilibrium): no TE, no runout, no damping.
 
         $Q = -\bar k_m(\Delta a)\,D_\varepsilon(\delta + \Delta a\,n\cdot e_c;\
         b_0 + \Delta j_{bn}(\Delta a)/2)\,V$ with the phase-averaged stiffness $\bar k_m$.
+        With `da_max` (m), the geometry is evaluated at $\Delta a$ clipped to
+        $[-\Delta a_{max}, \Delta a_{max}]$ (the model's validity range; the solver reports a
+        state beyond it), so that no geometry check fails on a diverged state.
         """
         q = _f(q)
-        da = self.center_distance_offset(q)
+        da = _clip(self.center_distance_offset(q), da_max)
         V = self.projection(da)
         x = self.gap_coordinate(jnp.dot(V, q), da, V)
         b = self.backlash.b0 + 0.5 * backlash_change(self.geometry, da)
-        return -self.stiffness.mean(da) * smooth_dead_zone(x, b, self.eps) * V
+        return -self.mean_stiffness(da) * smooth_dead_zone(x, b, self.eps) * V
 
     def transmission_error(self, t: ScalarLike) -> Scalar:
         """Static transmission error $e(t)$, m (:class:`HarmonicError`)."""
@@ -748,6 +825,7 @@ class GearMesh(eqx.Module):
         q: Float[ArrayLike, " 12"],
         qdot: Float[ArrayLike, " 12"],
         ramp: ScalarLike = 1.0,
+        da_max: ScalarLike | None = None,
     ) -> MeshForce:
         r"""Mesh force and the quantities behind it (MODEL.md §3.3).
 
@@ -769,6 +847,8 @@ class GearMesh(eqx.Module):
           mean, TE, runouts); 1 (the default) is the physical element. The solver ramps it
           from 0 to 1 during the start-up transient so that the slow modes are not kicked by
           suddenly switching on the excitation (`jaxgear.solve`).
+        - `da_max`: optional validity half-range of Δa, m: the geometry is evaluated at Δa
+          clipped to it (as in :meth:`mean_force`); `MeshForce.da` is the unclipped offset.
 
         **Returns:** a :class:`MeshForce`.
         """
@@ -776,23 +856,24 @@ class GearMesh(eqx.Module):
         ramp = _f(ramp)
 
         def x_and_b(t, q):
-            da = self.center_distance_offset(q)
+            da_q = self.center_distance_offset(q)
+            da = _clip(da_q, da_max)
             V = self.projection(da)
             delta = jnp.dot(V, q)
             e = ramp * self.transmission_error(t)
             # runout part of the half gap ramped (half_gap(t, 0) − b0 is the runout alone)
             b = self.half_gap(t, da) + (ramp - 1.0) * (self.half_gap(t, 0.0) - self.backlash.b0)
-            return (self.gap_coordinate(delta, da, V) - e, b), (da, V, delta, e)
+            return (self.gap_coordinate(delta, da, V) - e, b), (da, da_q, V, delta, e)
 
-        (x, b), (xdot, bdot), (da, V, delta, e) = jax.jvp(
+        (x, b), (xdot, bdot), (da, da_q, V, delta, e) = jax.jvp(
             x_and_b, (t, q), (jnp.ones_like(t), qdot), has_aux=True
         )
         delta_m = smooth_dead_zone(x, b, self.eps)
         gate = smooth_contact_gate(x, b, self.eps)
         delta_m_dot = gate * xdot + _smooth_dead_zone_db(x, b, self.eps) * bdot
-        k_m = self.stiffness(self.mesh_phase(t), da)
-        k_m = k_m + (ramp - 1.0) * (k_m - self.stiffness.mean(da))
-        F_n = k_m * delta_m + self.c_m * delta_m_dot
+        k_m = self.mesh_stiffness(self.mesh_phase(t), da)
+        k_m = k_m + (ramp - 1.0) * (k_m - self.mean_stiffness(da))
+        F_n = k_m * delta_m + self.damping * delta_m_dot
         F_T, F_r, F_a = force_components(self.geometry, F_n, self.geometry.a_w + da)
         return MeshForce(
             F_n=F_n,
@@ -804,7 +885,7 @@ class GearMesh(eqx.Module):
             e=e,
             b=b,
             delta=delta,
-            da=da,
+            da=da_q,
             F_T=F_T,
             F_r=F_r,
             F_a=F_a,
@@ -822,12 +903,12 @@ class GearMesh(eqx.Module):
         **Returns:** shape `(12, 12)`.
         """
         V = self.projection(da)
-        return self.stiffness.mean(_f(da)) * jnp.outer(V, V)
+        return self.mean_stiffness(_f(da)) * jnp.outer(V, V)
 
     def linearised_damping(self, da: ScalarLike = 0.0) -> Float[Array, "12 12"]:
         r"""Linearised (in-contact) mesh damping matrix $c_m V V^\top$, N·s/m."""
         V = self.projection(da)
-        return self.c_m * jnp.outer(V, V)
+        return self.damping * jnp.outer(V, V)
 
 
 def gear_mesh(
