@@ -351,10 +351,15 @@ def check_result(res, labels: list[str], source: str, case) -> None:
     - `source`: the case's label (file name or built-in name).
     - `case`: the :class:`jaxgear.Case` (for the module and max_steps in the messages).
     """
-    import diffrax as dfx
+    import jax
     import numpy as np
 
-    codes = np.atleast_1d(np.asarray(getattr(res.result, "_value", res.result)))
+    from .results import RESULTS, result_message
+
+    def code_of(item):  # the integer behind a result item (public API: its one leaf)
+        return np.asarray(jax.tree_util.tree_leaves(item)[0])
+
+    codes = np.atleast_1d(code_of(res.result))
     n = codes.shape[0]
 
     def per_case(x):
@@ -389,11 +394,13 @@ def check_result(res, labels: list[str], source: str, case) -> None:
     for i in range(n):
         if why[i] is not None:
             continue
-        if codes[i] == int(dfx.RESULTS.max_steps_reached._value):
+        if codes[i] == int(code_of(RESULTS.max_steps_reached)):
             why[i] = (f"the step limit settings.max_steps = {case.settings.max_steps} was "
                       "reached; raise max_steps in [settings] or shorten the duration")
-        elif codes[i] != 0:
-            why[i] = _one_line(dfx.RESULTS._index_to_message[int(codes[i])])
+        elif codes[i] != int(code_of(RESULTS.successful)):
+            one = jax.tree_util.tree_map(lambda v, i=i: np.asarray(v).reshape(-1)[i],
+                                         res.result)
+            why[i] = _one_line(result_message(one) or "")
     # 4. any other non-finite value: name the first quantity
     leaves = {"state": res.q, "velocity": res.qdot, "bearing loads": res.bearing_loads,
               "casing acceleration": res.accel_measurement,
@@ -495,32 +502,34 @@ def _bearing_names(case) -> list[str]:
 def _level_flight(load_factor_g: tuple[float, float, float]):
     """The level-flight maneuver for a body-frame load factor (g) on top of gravity."""
     import jax.numpy as jnp
-    import jax.tree_util as jtu
 
-    from .maneuver import GeneralManeuver, LevelFlight
+    from .maneuver import LevelFlight
     from .units import G0
 
     nx, ny, nz = load_factor_g
     if ny == 0.0 and nz == 0.0:
-        return LevelFlight(accel=nx * G0)
-    return GeneralManeuver(acceleration=jtu.Partial(_constant, jnp.asarray(load_factor_g) * G0))
-
-
-def _constant(value, t):
-    return value
+        return LevelFlight(accel=nx * G0)  # the reference study's overload: the scalar form
+    return LevelFlight(accel=jnp.asarray(load_factor_g, dtype=float) * G0)
 
 
 def _cmd_run(args) -> int:
+    n = None
     if args.load_factor is not None:
         n = parse_load_factor(args.load_factor)
-        what = f"load factor ({n[0]:g}, {n[1]:g}, {n[2]:g}) g"
-    else:
-        g = 0.0 if args.overload is None else args.overload
+    elif args.overload is not None:
+        g = args.overload
         if not math.isfinite(g):
             raise CLIError(f"--overload {g!r}: expected a finite number of g")
         n = (g, 0.0, 0.0)
-        what = f"overload {g:g} g"
     case, source, out, stages = _prepare(args, 4)
+    if n is None:  # neither option: the case's own [operating] load_factor_g (default 0, 0, 0)
+        from .units import G0
+
+        n = tuple(float(a) / G0 for a in case.operating.load_factor)
+    if n[1] == 0.0 and n[2] == 0.0:
+        what = f"overload {n[0]:g} g"
+    else:
+        what = f"load factor ({n[0]:g}, {n[1]:g}, {n[2]:g}) g"
     model = _build(case, source, stages)
     from . import io, plot
     from .metrics import summarize

@@ -52,6 +52,8 @@ class Sweep(eqx.Module):
     - `summary`: dict of summary metrics (the names of `jaxgear.summarize`), each `(n,)`.
     - `responses`: the batched :class:`jaxgear.Response` (leading axis n), or None.
     - `parameter`, `parameter_name`: swept parameter values and label (parameter sweeps).
+    - `case`: the :class:`jaxgear.Case` the model was built from (static; its text goes into
+      `to_xarray()`), or None.
     """
 
     overload_g: Float[Array, " n"]
@@ -59,16 +61,17 @@ class Sweep(eqx.Module):
     responses: Response | None
     parameter: Float[Array, " n"] | None = None
     parameter_name: str | None = eqx.field(static=True, default=None)
+    case: object = eqx.field(static=True, default=None)
 
     def to_xarray(self, case=None):
         """The sweep as a labelled `xarray.Dataset` (dimension "overload_g"); see `jaxgear.io`.
 
-        Give the :class:`jaxgear.Case` to carry its text (`case_toml`) and bearing names, as
-        the CLI's results.nc does.
+        It carries the case text (`case_toml`) and bearing names, as the CLI's results.nc
+        does: those of the model's case (`self.case`) unless another `case` is given.
         """
         from .io import sweep_to_xarray
 
-        return sweep_to_xarray(self, case=case)
+        return sweep_to_xarray(self, case=self.case if case is None else case)
 
 
 # ------------------------------------------------------------------------ devices and groups
@@ -333,7 +336,8 @@ def sweep(
         # one ODE for the whole batch (see `jaxgear.solve.simulate_batch`), summaries vmapped
         res = simulate_batch(model, maneuvers, **settings)
         summ = eqx.filter_vmap(summarize)(res)
-        return Sweep(overload_g=ax, summary=summ, responses=res if keep_responses else None)
+        return Sweep(overload_g=ax, summary=summ, responses=res if keep_responses else None,
+                     case=model.case)
 
     throw = settings.pop("throw", True)
     group_size = gearbox_group_size(devices, group_size)
@@ -342,7 +346,8 @@ def sweep(
                          devices=devices, group_size=group_size, sort_key=key)
     if throw:
         _check_results(res)
-    return Sweep(overload_g=ax, summary=summ, responses=res if keep_responses else None)
+    return Sweep(overload_g=ax, summary=summ, responses=res if keep_responses else None,
+                 case=model.case)
 
 
 def _settings_key(settings: dict) -> tuple:
@@ -431,7 +436,7 @@ def sweep_parameter(
 
         res, summ = jax.vmap(one)(values)
         return Sweep(overload_g=ax, summary=summ, responses=res if keep_responses else None,
-                     parameter=values, parameter_name=name)
+                     case=model.case, parameter=values, parameter_name=name)
 
     throw = settings.pop("throw", True)
     group_size = gearbox_group_size(devices, group_size)
@@ -440,4 +445,4 @@ def sweep_parameter(
     if throw:
         _check_results(res)
     return Sweep(overload_g=ax, summary=summ, responses=res if keep_responses else None,
-                 parameter=values, parameter_name=name)
+                 case=model.case, parameter=values, parameter_name=name)

@@ -12,7 +12,9 @@ RMS fluctuations to ~5e-5; rig: ~2e-4, its casing acceleration being accurate to
 tolerance, benchmarks/README.md). Those two tests assert that level.
 
 The cases are read from the saved TOML files, so a later change of the built-in case
-defaults does not move the reference.
+defaults does not move the reference; where a default changed after the recording, the saved
+file states the old value explicitly (the tooth-stiffness bore: the old model used half the
+root radius as the gear-body inner radius, `bore_diameter{1,2}_mm = r_f` below).
 """
 
 import json
@@ -28,10 +30,13 @@ DATA = pathlib.Path(__file__).parent / "data"
 
 
 def _compare(ref: dict, summary: dict, rtol: float = 1e-9, names=None) -> None:
+    """Every recorded summary against the new one. The references were recorded under the
+    old names: a fluctuation recorded as `*_rms` (about the mean) is now `*_std`
+    (`jg.metrics.RENAMED`), so it is compared under its new name."""
     bad = []
-    for name in jg.SUMMARY_NAMES if names is None else names:
+    for name in ref["summary"] if names is None else names:
         want = np.asarray(ref["summary"][name], dtype=np.float64)
-        got = np.asarray(summary[name], dtype=np.float64)
+        got = np.asarray(summary[jg.metrics.RENAMED.get(name, name)], dtype=np.float64)
         scale = max(float(np.max(np.abs(want))), 1e-300)
         err = float(np.max(np.abs(got - want))) / scale
         if not err <= rtol:
@@ -62,7 +67,7 @@ def test_agb_overload_sweep_matches_the_reference():
     ref = json.loads((DATA / "agb_sweep_reference.json").read_text())
     model = jg.build(jg.load_case(DATA / "agb_reference_case.toml"))
     sw = jg.sweep(model, accel_g=jnp.asarray(ref["accel_g"]), keep_responses=False)
-    _compare(ref, sw.summary, rtol=1e-8, names=[k for k in jg.SUMMARY_NAMES if k.endswith("_mean")])
+    _compare(ref, sw.summary, rtol=1e-8, names=[k for k in ref["summary"] if k.endswith("_mean")])
     _compare(ref, sw.summary, rtol=1e-4)
 
 

@@ -31,6 +31,8 @@ def test_sweep_equals_separate_simulations(model):
     sw = jg.sweep(model, accel_g=jnp.array(ACCEL_G), **SIM)
     np.testing.assert_array_equal(np.asarray(sw.overload_g), ACCEL_G)
     assert set(sw.summary) == set(jg.SUMMARY_NAMES)
+    # the labelled dataset carries the model's case text, as results.nc from the CLI does
+    assert sw.to_xarray().attrs["case_toml"] == jg.casefile.case_to_toml(model.case)
     for i, a in enumerate(ACCEL_G):
         res = jg.simulate(model, jg.LevelFlight(a * jg.G0), **SIM)
         one = jax.tree_util.tree_map(lambda x, i=i: x[i], sw.responses)
