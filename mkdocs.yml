@@ -28,6 +28,7 @@ nav:
       - Case file: case-file.md
       - Outputs: outputs.md
       - Reference cases: reference-cases.md
+      - Scale-out and studies: scale-out.md
   - API reference:
       - api/index.md
       - Cases and build: api/cases.md

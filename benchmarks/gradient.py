@@ -1,4 +1,4 @@
-"""Gradient cost relative to one forward solve, and peak memory (issue 6).
+"""Gradient cost relative to one forward solve, and peak memory.
 
 For the AGB case (casing mesh 40 mm) at one overload, times (warm, best of 3):
 

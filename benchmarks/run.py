@@ -1,4 +1,4 @@
-"""jaxgear benchmarks (issue 8): one command, one table, CSV and JSON.
+"""jaxgear benchmarks: one command, one table, CSV and JSON.
 
     python benchmarks/run.py            # the full benchmark (many minutes on 2 cores)
     python benchmarks/run.py --quick    # tiny durations, coarse casing mesh (for the tests)

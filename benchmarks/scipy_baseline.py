@@ -1,4 +1,4 @@
-r"""A plain NumPy/SciPy implementation of jaxgear's equations, for the benchmarks (issue 8).
+r"""A plain NumPy/SciPy implementation of jaxgear's equations, for the benchmarks.
 
 The matrices are exported once from a built :class:`jaxgear.Gearbox` to NumPy; everything
 that runs per right-hand-side call (the mesh force with its time-varying stiffness, TE,
@@ -6,7 +6,7 @@ backlash and smoothed dead zone, the inertial loads of the maneuver) is **pure N
 (plus `scipy.special.expit`), and the time integration is `scipy.integrate.solve_ivp`.
 No JAX function is called while integrating.
 
-**The equations** (MODEL.md §6, formulated as `jaxgear.solve` does): with the static
+**The equations** (docs/equations.md, formulated as `jaxgear.solve` does): with the static
 equilibrium $q_s$ (taken from :func:`jaxgear.static_equilibrium`) and the fixed Ritz basis
 $Φ$ of the model (`model.basis`, mass-normalised modes with the mean mesh stiffness),
 $q = q_s + Φη$ and
@@ -27,7 +27,7 @@ on the 12 mesh DOFs. The state is scaled as in `jaxgear.solve`
 $2ζω_i$ on *every* undamped mode of the linear system, as the basis gives for the retained
 ones); it is stiff (highest condensed modes ≫ f_m) and needs an implicit method.
 
-**Mesh force** (MODEL.md §3.3–3.4, `jaxgear.gear.mesh.GearMesh.force`), reimplemented
+**Mesh force** (docs/gear-mesh.md, `jaxgear.gear.mesh.GearMesh.force`), reimplemented
 line by line in NumPy: $Δa = (u_2 - u_1)\cdot e_c$, $α_{wt}(a_w + Δa)$, the projection vector
 $V(Δa)$, $δ = V^Tq$, gap coordinate $x = δ + Δa\,(n\cdot e_c) - e(t)$, half gap
 $b = b_0 + \text{runout} + \tfrac12Δj_{bn}(Δa)$, $Δ_m = D_ε(x; b)$ (softplus dead zone),
@@ -260,7 +260,7 @@ class NumpyMesh:
     def force(
         self, t: float, q: np.ndarray, qd: np.ndarray, ramp: float = 1.0
     ) -> tuple[np.ndarray, float, float]:
-        r"""Generalised mesh force on the 12 mesh DOFs (MODEL.md §3.3), pure NumPy.
+        r"""Generalised mesh force on the 12 mesh DOFs (docs/gear-mesh.md), pure NumPy.
 
         **Arguments:**
 
@@ -346,7 +346,7 @@ def _model_parts(model, maneuver, q_s=None):
     r"""NumPy M, K, C, q_s and the base-load operators of `model` under a constant `maneuver`.
 
     For a maneuver with constant $a_{eff}, Ω, \dot Ω$ the non-inertial loads of
-    `jaxgear.gearbox.base_loads` (MODEL.md §5) are affine in $(q, \dot q)$:
+    `jaxgear.gearbox.base_loads` (docs/maneuvers.md) are affine in $(q, \dot q)$:
     $F_{base} = F_b + B_q q + B_{\dot q}\dot q$ (translational/Euler/centripetal constant
     load and gyroscopic moments of the base rotation; centripetal/Euler stiffness; Coriolis).
     They are exported once, like M, K and C, as these matrices (evaluated from jaxgear's own

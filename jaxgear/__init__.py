@@ -83,17 +83,17 @@ _SUBMODULES = ("cases", "case", "casefile", "metrics", "io", "plot", "units", "s
 
 __all__ = [
     "G0",
+    "RESULTS",
     "SUMMARY_NAMES",
     "AbstractBearing",
     "AbstractManeuver",
     "Bearing",
     "BearingSpec",
-    "CasingSpec",
-    "RigidCasing",
     "BoundedDesign",
     "BoxCasing",
     "Case",
     "CaseError",
+    "CasingSpec",
     "Disk",
     "EnvelopeObjective",
     "GearPair",
@@ -107,16 +107,16 @@ __all__ = [
     "MeshCasing",
     "Node",
     "Operating",
-    "RESULTS",
     "ReducedSubstructure",
     "Response",
+    "RigidCasing",
     "RotatingBase",
     "SampleRateWarning",
     "Sensitivities",
-    "StudyResult",
     "Settings",
     "Shaft",
     "ShaftSegment",
+    "StudyResult",
     "Sweep",
     "__version__",
     "build",
@@ -173,9 +173,11 @@ if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from .bearing import AbstractBearing as AbstractBearing
     from .bearing import LinearBearing as LinearBearing
     from .case import Bearing as Bearing
+    from .case import BearingSpec as BearingSpec
     from .case import BoxCasing as BoxCasing
     from .case import Case as Case
     from .case import CaseError as CaseError
+    from .case import CasingSpec as CasingSpec
     from .case import Disk as Disk
     from .case import GearPair as GearPair
     from .case import Material as Material
@@ -183,12 +185,10 @@ if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from .case import MeshCasing as MeshCasing
     from .case import Node as Node
     from .case import Operating as Operating
+    from .case import RigidCasing as RigidCasing
     from .case import Settings as Settings
     from .case import Shaft as Shaft
     from .case import ShaftSegment as ShaftSegment
-    from .case import BearingSpec as BearingSpec
-    from .case import CasingSpec as CasingSpec
-    from .case import RigidCasing as RigidCasing
     from .casefile import load_case as load_case
     from .casefile import save_case as save_case
     from .design import BoundedDesign as BoundedDesign
@@ -204,11 +204,11 @@ if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from .metrics import JaxgearWarning as JaxgearWarning
     from .metrics import SampleRateWarning as SampleRateWarning
     from .metrics import summarize as summarize
+    from .results import RESULTS as RESULTS
+    from .results import result_message as result_message
     from .sensitivity import Sensitivities as Sensitivities
     from .sensitivity import envelope_sensitivities as envelope_sensitivities
     from .sensitivity import sensitivities as sensitivities
-    from .results import RESULTS as RESULTS
-    from .results import result_message as result_message
     from .solve import Response as Response
     from .solve import simulate as simulate
     from .solve import static_equilibrium as static_equilibrium

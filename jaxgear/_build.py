@@ -31,7 +31,7 @@ from .gear.element import (
 from .gear.mesh import Backlash, HarmonicError, gear_mesh
 from .gearbox import Gearbox
 
-__all__ = ["build", "ritz_basis", "mesh_flexibility_captured", "DA_MAX_MODULES"]
+__all__ = ["DA_MAX_MODULES", "build", "mesh_flexibility_captured", "ritz_basis"]
 
 #: validity half-range of the centre-distance offset, in normal modules: the run-time mesh
 #: stiffness and geometry are fitted over |Δa| ≤ 0.06 m_n (well beyond the static + dynamic
@@ -188,8 +188,8 @@ def _bore_radii(case: Case, geom) -> tuple[float, float]:
 
 def _build_mesh(case: Case, geom, shafts, da_max: float):
     from .gear.iso6336 import mesh_stiffness_iso
-    from .gear.stiffness import build_mesh_stiffness, fit_error, fit_fourier_stiffness
     from .gear.mesh import HarmonicMeshStiffness
+    from .gear.stiffness import build_mesh_stiffness, fit_error, fit_fourier_stiffness
 
     gp = case.gear_pair
     mat = gp.material

@@ -1,6 +1,6 @@
 """Bearing elements joining a shaft journal node to a casing bore node or to rigid ground.
 
-MODEL.md §4. A bearing sees the relative motion of its journal and bore,
+docs/bearings.md. A bearing sees the relative motion of its journal and bore,
 ``x = q_p − q_c`` and ``ẋ = q̇_p − q̇_c`` (6 DOFs each, ``ux uy uz θx θy θz``, body frame; with
 rigid ground, ``q_c = 0``), and returns the load ``F_b(x, ẋ, t)`` the shaft puts on the bearing
 (positive along +x when the journal is pushed towards +x relative to the bore). It acts as
@@ -123,8 +123,8 @@ class LinearBearing(AbstractBearing):
 
     name: str = eqx.field(static=True)
     # shape (6,), checked in __check_init__ (a ValueError naming the field, not a type error)
-    k: Float[Array, "..."]
-    c: Float[Array, "..."]
+    k: Float[Array, ...]
+    c: Float[Array, ...]
     shaft_dofs: tuple[int, ...] = eqx.field(static=True)
     casing_dofs: tuple[int, ...] | None = eqx.field(static=True)
     linear: ClassVar[bool] = True
@@ -148,7 +148,7 @@ class LinearBearing(AbstractBearing):
         return self.K, self.C
 
 
-def bearing_load_components(F: Float[Array, "... 6"]) -> dict[str, Float[Array, "..."]]:
+def bearing_load_components(F: Float[Array, "... 6"]) -> dict[str, Float[Array, ...]]:
     """x, y, z components, radial resultant √(Fx²+Fy²) and its angle atan2(Fy, Fx) (rad)."""
     fx, fy, fz = F[..., 0], F[..., 1], F[..., 2]
     return {

@@ -482,8 +482,8 @@ def _progress(args) -> bool:
 
 
 def _build(case, source, stages):
-    from .case import CaseError
     from ._build import build
+    from .case import CaseError
 
     stages.start(f"building the model of {source}")
     try:
@@ -601,7 +601,7 @@ _DOC_PAGES = {"1": "conventions.md", "2": "casing.md", "2.1": "shafts.md", "3": 
 
 
 def docs_references(text: str) -> str:
-    """Point references to the specification's sections ("MODEL.md §8A") at docs/<page>.md."""
+    """Point references to the specification's sections ("docs/reference-cases.md#a-accessory-gearbox-stage") at docs/<page>.md."""
     import re
 
     def page(m: re.Match) -> str:

@@ -1,4 +1,4 @@
-r"""Gradient-based design optimisation over bounded parameters (DESIGN.md; issue 6).
+r"""Gradient-based design optimisation over bounded parameters (docs/api/gradients.md).
 
 The design variables are named parameters of :mod:`jaxgear.sensitivity` (bearing stiffnesses,
 disk masses, density scale, ...) inside box bounds $[l_j, u_j]$, $0 < l_j < u_j$. The

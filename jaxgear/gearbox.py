@@ -1,4 +1,4 @@
-r"""The assembled gearbox model and its equations of motion (MODEL.md §6, eq. 22).
+r"""The assembled gearbox model and its equations of motion (docs/equations.md#the-equations).
 
 Global DOFs are the condensed DOFs of the substructures stacked in the order
 driving shaft, driven shaft, casing (no casing DOFs when the bearings sit on rigid ground) (6 per condensation node, `ux uy uz θx θy θz`, plus any
@@ -7,16 +7,16 @@ Craig–Bampton coordinates). In these coordinates
 $$M\ddot q + (C_{lin} + Ω_1 G_1 + Ω_2 G_2)\dot q + K_{lin} q
   = F_{torque} + F_{mesh}(t, q, \dot q) + F_{nl}(t, q, \dot q) + F_{base}(t, q, \dot q),$$
 
-- `K_lin`, `C_lin`: block-diagonal substructure stiffness plus the bearings of MODEL.md §4
+- `K_lin`, `C_lin`: block-diagonal substructure stiffness plus the bearings of docs/bearings.md
   (their linearisation, scattered between journal and bore nodes, or onto the journal alone
   for a bearing to rigid ground) plus the load coupling (below);
 - `F_mesh = −F_n V`: the nonlinear, smoothed mesh force of the gear mesh element at the two
-  gear mesh nodes, with the instantaneous centre distance (MODEL.md §3);
+  gear mesh nodes, with the instantaneous centre distance (docs/gear-mesh.md);
 - `F_nl`: what the nonlinear bearings add to their linearisation (zero for linear bearings,
   which are never evaluated inside a solve); the mesh force and `F_nl` are applied by one
   loop over the nonlinear elements (:func:`nonlinear_force`) that the right-hand side, the
   static equilibrium and the post-processing share;
-- `F_base`: the non-inertial loads of the maneuver (MODEL.md §5): one affine operator in the
+- `F_base`: the non-inertial loads of the maneuver (docs/maneuvers.md): one affine operator in the
   node translations and velocities (:class:`BaseLoads`), used in full coordinates by the static
   equilibrium and projected once onto the Ritz basis for the time integration.
 
@@ -58,14 +58,14 @@ from .maneuver import AbstractManeuver
 from .substructure import ReducedSubstructure
 
 __all__ = [
-    "Gearbox",
-    "BaseLoads",
-    "base_loads",
     "AbstractNonlinearElement",
-    "MeshCoupling",
+    "BaseLoads",
     "BearingCoupling",
-    "nonlinear_elements",
+    "Gearbox",
+    "MeshCoupling",
+    "base_loads",
     "element_forces",
+    "nonlinear_elements",
     "nonlinear_force",
     "skew",
 ]
@@ -77,7 +77,7 @@ def skew(w: Float[Array, " 3"]) -> Float[Array, "3 3"]:
 
 
 class Gearbox(eqx.Module):
-    """The assembled, condensed gearbox (MODEL.md §6).
+    """The assembled, condensed gearbox (docs/equations.md).
 
     Built by :func:`jaxgear.build` from a :class:`jaxgear.Case`. All physical parameters users
     differentiate with respect to are JAX array leaves, each stored once: bearing stiffness and
@@ -96,7 +96,7 @@ class Gearbox(eqx.Module):
       casing substructure when every bearing sits on rigid ground.
     - `offsets`: first global DOF of each substructure.
     - `bearings`: the bearing elements (:class:`jaxgear.bearing.AbstractBearing`), in the
-      case's order (DESIGN.md numbering for the built-in cases).
+      case's order (docs/conventions.md#bearing-loads numbering for the built-in cases).
     - `mesh`: the gear mesh element (:class:`jaxgear.gear.element.GearMeshElement`).
     - `mesh_dofs`: the 12 global DOFs of the two gear mesh nodes (driving, then driven).
     - `input_dof`, `output_dof`: θz DOF of the power input / power output nodes.
@@ -245,7 +245,7 @@ def _scatter_pair(A, k6, ip, ic):
 
 
 class BaseLoads(eqx.Module):
-    r"""The non-inertial (d'Alembert) loads of the base motion as one affine operator (MODEL.md §5).
+    r"""The non-inertial (d'Alembert) loads of the base motion as one affine operator (docs/maneuvers.md).
 
     $$F = -L\,[a_{eff};\ \dot Ω] - M P\,\mathrm{vec}\big(x_o (ΩΩ)^T + u A^T + 2\dot u W^T\big)
           + G\,Ω,\qquad W = [Ω]_×,\ A = W^2 + [\dot Ω]_×,$$

@@ -1,4 +1,4 @@
-"""Base motion of the gearbox body frame: the non-inertial frame of MODEL.md §5.
+"""Base motion of the gearbox body frame: the non-inertial frame of docs/maneuvers.md.
 
 A maneuver gives, at time `t`, three body-frame vectors:
 
@@ -11,7 +11,7 @@ A maneuver gives, at time `t`, three body-frame vectors:
 `jaxgear.gearbox` turns these into the inertial loads `−L [a_eff; Ω̇]` (translation and Euler
 term, exact with the condensed consistent mass), the centripetal load of the undeformed
 positions, the u-dependent centripetal/Euler stiffness, the Coriolis damping, and the
-gyroscopic moments of the spinning shafts (MODEL.md §5).
+gyroscopic moments of the spinning shafts (docs/maneuvers.md).
 
 Every magnitude is a JAX array field, so overloads and arm speeds can be differentiated and
 swept with `jax.vmap`.
@@ -32,11 +32,11 @@ from jaxtyping import Array, ArrayLike, Float
 from .units import G0, RPM
 
 __all__ = [
+    "G0",
     "AbstractManeuver",
+    "GeneralManeuver",
     "LevelFlight",
     "RotatingBase",
-    "GeneralManeuver",
-    "G0",
 ]
 
 
@@ -73,7 +73,7 @@ class AbstractManeuver(eqx.Module):
 class LevelFlight(AbstractManeuver):
     """Overload level flight: acceleration `accel` plus gravity along −y.
 
-    $a_{eff} = a_e\\,s(t) + (0,\\ g,\\ 0)$, $Ω = 0$ (MODEL.md §5, maneuver 1), with $a_e$
+    $a_{eff} = a_e\\,s(t) + (0,\\ g,\\ 0)$, $Ω = 0$ (docs/maneuvers.md#level-flight-with-overload), with $a_e$
     along body x (a scalar `accel`) or any body-frame vector (the load-factor vector, a
     3-vector `accel`).
 
@@ -124,7 +124,7 @@ class LevelFlight(AbstractManeuver):
 
 
 class RotatingBase(AbstractManeuver):
-    """The gearbox on a centrifuge arm (MODEL.md §5, maneuver 2).
+    """The gearbox on a centrifuge arm (docs/maneuvers.md#rotating-base-centrifuge).
 
     The arm turns at `speed` about an axis parallel to body y through the point
     `(−radius, 0, 0)`: body x points outward along the arm, so the gearbox feels the
@@ -183,7 +183,7 @@ class RotatingBase(AbstractManeuver):
 
 
 class GeneralManeuver(AbstractManeuver):
-    """A general base motion from user functions of time (MODEL.md §5, maneuver 3).
+    """A general base motion from user functions of time (docs/maneuvers.md#general-maneuvers).
 
     **Arguments:**
 

@@ -1,7 +1,7 @@
 """Matplotlib figures of the outputs of docs/outputs.md (an edge module: SI in, display units out).
 
 Every function takes `ax=None` (a new figure is made when None) and returns the axes, in the
-manner of ROSS's `plot_*` (STYLE.md 15). Units are chosen here, at plot time: displacements,
+manner of ROSS's `plot_*` functions. Units are chosen here, at plot time: displacements,
 transmission error, backlash and centre-distance offset in µm, mesh stiffness in N/µm, forces
 in N or kN (kN once the largest value reaches 1 kN), contact stress in MPa, accelerations in g.
 Nothing here sets a backend or rcParams; the CLI selects Agg itself.

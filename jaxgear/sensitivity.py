@@ -1,4 +1,4 @@
-r"""Sensitivities of summary metrics to model parameters (DESIGN.md "grad"; issue 6).
+r"""Sensitivities of summary metrics to model parameters (docs/api/gradients.md).
 
 A *parameter* is a named scalar of the model or the maneuver; `wrt` lists them by name:
 
@@ -18,11 +18,11 @@ A *parameter* is a named scalar of the model or the maneuver; `wrt` lists them b
 | `input_torque`, `load_stiffness`, `modal_damping_ratio` | N·m, N·m/rad, -            | `Gearbox` fields               |
 
 `{shaft}` is `driving`, `driven` or `casing` (substructures 0, 1, 2); bearings are numbered
-1..4 as in DESIGN.md. A parameter that covers several entries of an array (radial = x and y,
+1..4 as in docs/api/index.md. A parameter that covers several entries of an array (radial = x and y,
 tilt = θx and θy) is their common value: setting it to `p` shifts every entry of the group by
 `p - p0` (`p0` = the first entry), so equal entries stay equal and the derivative is the sum of
 the entries' partial derivatives. The mesh damping ratio enters through
-$c_m = 2\zeta_m\sqrt{\bar k_m m_e}$ (MODEL.md §3.4) with $\bar k_m$ and
+$c_m = 2\zeta_m\sqrt{\bar k_m m_e}$ (docs/gear-mesh.md#time-varying-mesh-stiffness) with $\bar k_m$ and
 $m_e = I_1I_2/(I_1r_{b2}^2 + I_2r_{b1}^2)$ of the nominal model (the same $I_k$ as the build:
 the rigid rotation inertia of each shaft's condensed mass), held constant.
 
@@ -125,7 +125,7 @@ def _zeta_factor(model) -> Float[Array, ""]:
 
 def _parse(name: str, model, maneuver) -> _Param:
     if not isinstance(name, str):
-        raise ValueError(  # noqa: TRY004 - bad input is a ValueError in jaxgear
+        raise ValueError(
             f"sensitivity parameter {name!r} must be a string such as 'bearing1.k_radial' "
             "(see jaxgear.sensitivity)"
         )
@@ -475,7 +475,7 @@ def sensitivities(
       \mathrm{model}(p), \mathrm{maneuver}(p)))$$
 
     through the diffrax solve (exact for the reduced model: the Ritz basis is held fixed,
-    MODEL.md §6). One forward probe solve gives the metric values and the step count that
+    docs/equations.md). One forward probe solve gives the metric values and the step count that
     sizes the reverse-mode checkpoints (module docstring).
 
     **Arguments:**

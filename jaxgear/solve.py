@@ -1,4 +1,4 @@
-r"""Static equilibrium and time integration of the coupled gearbox (MODEL.md §6).
+r"""Static equilibrium and time integration of the coupled gearbox (docs/equations.md).
 
 `simulate` integrates $q = q_s + Φ η$ (see `jaxgear.gearbox`): the reduced equations
 
@@ -41,7 +41,6 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .bearing import bearing_load_components
 from .gearbox import (
-    AbstractNonlinearElement,
     BaseLoads,
     Gearbox,
     element_forces,
@@ -51,8 +50,15 @@ from .gearbox import (
 from .maneuver import AbstractManeuver
 from .results import RESULTS
 
-__all__ = ["Response", "UnrolledTsit5", "simulate", "simulate_batch", "static_equilibrium",
-           "static_equilibrium_result", "sample_times"]
+__all__ = [
+    "Response",
+    "UnrolledTsit5",
+    "sample_times",
+    "simulate",
+    "simulate_batch",
+    "static_equilibrium",
+    "static_equilibrium_result",
+]
 
 _Q_SCALE = 1e-6  # state scaling: η / 1e-6 (m·√kg) is O(1) for micrometre vibration
 
@@ -160,9 +166,9 @@ def sample_times(model: Gearbox, duration: float, transient: float, sample_rate:
     rounded, so the window covers whole mesh periods to within one sample.
     """
     f_m = model.f_mesh
-    n_periods = max(1, int(round(duration * f_m)))
+    n_periods = max(1, round(duration * f_m))
     window = n_periods / f_m
-    n = max(8, int(round(window * sample_rate)))
+    n = max(8, round(window * sample_rate))
     return transient + np.arange(n) / sample_rate
 
 
@@ -260,7 +266,7 @@ def static_equilibrium(
     atol: float = 1e-10,
     max_steps: int = 50,
 ) -> Float[Array, " n"]:
-    r"""Static equilibrium under the mean loads at time `t` (Newton, MODEL.md §6).
+    r"""Static equilibrium under the mean loads at time `t` (Newton, docs/equations.md).
 
     Solves $K q - F_{torque} - F_{base}(t, q) - F_{nl,mean}(q) = 0$ with the phase-averaged
     mesh stiffness at the instantaneous centre distance and the smoothed dead zone (no TE,
@@ -414,7 +420,7 @@ def simulate(
     throw: bool = True,
     progress: bool = False,
 ) -> Response:
-    """Simulate `model` under `maneuver` from its static equilibrium (MODEL.md §6–7).
+    """Simulate `model` under `maneuver` from its static equilibrium (docs/equations.md, docs/outputs.md).
 
     **Arguments:**
 
@@ -526,7 +532,7 @@ def _simulate(model, maneuver, ts, solver, controller, adjoint, max_steps, throw
     eta = sol.ys[..., :m] * _Q_SCALE
     etad = sol.ys[..., m:] * (_Q_SCALE * w_ref)
     if batched:
-        post = lambda man, r, e, ed: _postprocess(model, man, r, ts, e, ed, sol)  # noqa: E731
+        post = lambda man, r, e, ed: _postprocess(model, man, r, ts, e, ed, sol)
         res = eqx.filter_vmap(post, in_axes=(0, 0, 1, 1))(maneuver, red, eta, etad)
     else:
         res = _postprocess(model, maneuver, red, ts, eta, etad, sol)

@@ -8,7 +8,7 @@ is DOF ``j`` of node ``i``), optionally followed by Craig–Bampton modal coordi
 Fields that users differentiate stay JAX arrays: the mass matrix is stored as a linear
 combination ``M = density_scale * M_base + Σ_d (m_d Mt_d + Id_d Md_d + Ip_d Mp_d)`` of
 constant matrices, so that the gradient with respect to the material density scale and to
-each disk's mass and inertias flows (MODEL.md §2.1, DESIGN.md "fields that users
+each disk's mass and inertias flows (docs/shafts.md#differentiable-masses: "fields that users
 differentiate").
 """
 
@@ -32,7 +32,7 @@ NODE_KINDS = (
 
 
 def rigid_body_vectors(positions: Float[ArrayLike, "nodes 3"]) -> Float[Array, "n6 6"]:
-    """Rigid-body motion vectors of 6-DOF nodes about the origin (MODEL.md §2.3, §5).
+    """Rigid-body motion vectors of 6-DOF nodes about the origin (docs/shafts.md#guyan-condensation, docs/maneuvers.md#the-base-loads).
 
     Column `k < 3` is a unit translation along axis `k`; column `3 + k` is a unit rotation
     `ω = e_k` about the origin, which moves a node at `p` by $\\omega \\times p = -[p]_\\times
@@ -62,7 +62,7 @@ def rigid_body_vectors(positions: Float[ArrayLike, "nodes 3"]) -> Float[Array, "
 
 
 class ReducedSubstructure(eqx.Module):
-    """A substructure condensed to its condensation nodes (MODEL.md §2.3–2.4).
+    """A substructure condensed to its condensation nodes (docs/shafts.md#guyan-condensation).
 
     **Arguments:**
 

@@ -1,4 +1,4 @@
-"""Bearing element (MODEL.md §4): load formula, sign convention, components, validation."""
+"""Bearing element (docs/bearings.md): load formula, sign convention, components, validation."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -38,7 +38,7 @@ def test_sign_journal_pushed_plus_x_loads_bearing_plus_x():
 
 
 def test_theta_z_free_by_default_case_data():
-    # the bearing built from case data carries no torsion (MODEL.md §4: θz free)
+    # the bearing built from case data carries no torsion (docs/bearings.md: θz free)
     import jaxgear as jg
 
     for case in (jg.cases.agb(), jg.cases.centrifuge_rig()):
@@ -91,5 +91,5 @@ def test_rigid_ground_bearing_uses_the_journal_only():
     np.testing.assert_allclose(np.asarray(b.load(q, jnp.zeros(12))),
                                np.asarray(b.k) * np.arange(6, 12.0) * 1e-6, rtol=1e-15)
     assert b.dofs == (6, 7, 8, 9, 10, 11) and b.load(q, q)[2] == 0.0  # floating: no axial load
-    K, C = b.linearise(jnp.zeros(6))
+    K, _C = b.linearise(jnp.zeros(6))
     np.testing.assert_array_equal(np.asarray(K), np.diag(np.asarray(b.k)))

@@ -1,4 +1,4 @@
-"""The benchmark harness and its SciPy baseline (benchmarks/, issue 8).
+"""The benchmark harness and its SciPy baseline (benchmarks/).
 
 One run of `python benchmarks/run.py --quick --only a` (AGB case, casing mesh 40 mm, a
 window of ~2 ms after 1 ms; jaxgear at default settings, the Dopri8 rtol 1e-10 reference and
@@ -76,7 +76,7 @@ def test_jaxgear_default_against_reference(quick_run):
     out, _ = quick_run
     _, F_j, _d_j = _raw(out, "jax_a")
     _, F_r, _d_r = _raw(out, "ref_a")
-    # issue-8 accuracy targets at default settings: 1 % bearing loads, 2 % DTE RMS
+    # the accuracy targets at default settings: 1 % bearing loads, 2 % DTE RMS
     rows = json.loads((out / "results.json").read_text())["rows"]
     ja = next(r for r in rows if r["code"] == "jaxgear" and r["bench"] == "a")
     assert ja["bearing_err"] == pytest.approx(

@@ -214,7 +214,7 @@ def test_help_and_cases(tmp_path, monkeypatch, capsys):
     assert cli.main(["cases", "--save", "builtin"]) == 0
     out = capsys.readouterr().out
     assert "agb" in out and "centrifuge_rig" in out
-    assert "MODEL.md" not in out and "DESIGN.md" not in out  # references point at docs/
+    assert "docs/index.md" not in out and "docs/api/index.md" not in out  # references point at docs/
     assert jg.load_case(tmp_path / "builtin" / "agb.toml") == jg.cases.agb()
     assert cli.parse_overloads("-50:50:10") == [-50.0 + 10 * i for i in range(11)]
     assert cli.parse_overloads("-5,0,2.5") == [-5.0, 0.0, 2.5]

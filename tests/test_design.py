@@ -101,7 +101,7 @@ def test_resimulated_optimum_matches_reported_gain(run):
     f_re_base = np.asarray(sw_base.summary["dte_std"])
     np.testing.assert_allclose(f_re_base, f_base, rtol=1e-9)
     gain_re = 1.0 - f_re.max() / f_re_base.max()
-    # the optimiser's model keeps the baseline Ritz basis (held fixed, MODEL.md §6); the
+    # the optimiser's model keeps the baseline Ritz basis (held fixed, docs/equations.md); the
     # rebuilt one has the optimum's basis: the gains agree to 1 % of the worst-case metric
     assert gain_re > 0.5 * gain and abs(gain_re - gain) < 0.01, (gain, gain_re)
 

@@ -14,9 +14,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import central_difference
 
 import jaxgear as jg
-from helpers import central_difference
 
 DATA = pathlib.Path(__file__).parent / "data"
 
@@ -134,7 +134,7 @@ def test_gradient_through_the_new_bearing(cubic):
 @pytest.mark.slow
 def test_new_bearing_through_simulate_sweep_and_grad(cubic):
     _, model = cubic
-    kw = dict(duration=0.004, transient=0.002)
+    kw = {"duration": 0.004, "transient": 0.002}
     res = jg.simulate(model, jg.LevelFlight(20 * jg.G0), **kw)
     assert res.result == jg.RESULTS.successful
     sw = jg.sweep(model, accel_g=jnp.array([0.0, 20.0]), **kw)
@@ -167,7 +167,7 @@ def rigid(coarse_case):
 
 
 def test_floating_bearings_on_rigid_ground_hand_statics(rigid):
-    case, model = rigid
+    _case, model = rigid
     assert len(model.substructures) == 2 and model.measurement_dofs is None
     assert all(b.casing_dofs is None for b in model.bearings)
     a = jnp.array([10 * jg.G0, 0.0, 25 * jg.G0])  # load-factor vector, body frame
@@ -240,7 +240,7 @@ def test_profile_parameter_has_a_gradient(coarse_case):
 
     for t in (0.0, 0.02):
         g = jax.grad(bx)(jnp.asarray(0.8), t)
-        fd = central_difference(lambda s: float(bx(jnp.asarray(s), t)), 0.8, 1e-3)
+        fd = central_difference(lambda s, t=t: float(bx(jnp.asarray(s), t)), 0.8, 1e-3)
         assert abs(float(g)) > 1e3
         np.testing.assert_allclose(float(g), fd, rtol=1e-6)
     # the profile's parameter is a leaf of the maneuver: filter_grad sees it

@@ -1,4 +1,4 @@
-"""End-to-end runs of the reference-study scripts (experiments/, issue 5) with tiny settings.
+"""End-to-end runs of the reference-study scripts (experiments/) with tiny settings.
 
 Each study's `main` runs its whole code path (build, one vmapped sweep, summary.csv,
 results.nc, figures) on the coarse casing mesh (40 mm) over a few mesh periods, and the
@@ -28,7 +28,7 @@ from jaxgear.metrics import amplitude_spectrum
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CASES = ROOT / "jaxgear" / "cases"
-M1, M2 = 5.6, 28.7  # gear-shaft masses of the reference study, kg (MODEL.md §8A)
+M1, M2 = 5.6, 28.7  # gear-shaft masses of the reference study, kg (docs/reference-cases.md#a-accessory-gearbox-stage)
 OVERLOADS = (-50.0, 0.0, 50.0)
 
 
@@ -83,7 +83,7 @@ def test_overload_outputs_written(overload):
 
 def test_overload_mass_from_case_data(overload):
     mod, r, _ = overload
-    # the case closes the study's gear-shaft masses with its gear-body disks (MODEL.md §8A)
+    # the case closes the study's gear-shaft masses with its gear-body disks (docs/reference-cases.md#a-accessory-gearbox-stage)
     assert mod.shaft_mass(r["case"]) == pytest.approx(M1 + M2, rel=1e-12)
 
 
@@ -157,7 +157,7 @@ def test_rig_outputs_and_g_levels(rig):
     for n in ("summary.csv", "results.nc", "lines.csv", "table.md", "acceleration_time.png",
               "acceleration_spectra.png", "lines_vs_g.png"):
         assert (out / n).is_file() and (out / n).stat().st_size > 0, n
-    # 7.8 m at 33.8 / 47.9 / 58.6 r/min gives ≈ 10 / 20 / 30 g (MODEL.md §5)
+    # 7.8 m at 33.8 / 47.9 / 58.6 r/min gives ≈ 10 / 20 / 30 g (docs/maneuvers.md)
     np.testing.assert_allclose(np.asarray(r["sweep"].overload_g), [0, 10, 20, 30], atol=0.1)
     assert np.all(np.asarray(r["sweep"].responses.result._value) == 0)
 

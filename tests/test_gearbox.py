@@ -1,4 +1,4 @@
-"""Assembled gearbox (MODEL.md §4–6): statics by hand, torque path, base loads, gyroscopics."""
+"""Assembled gearbox (docs/equations.md): statics by hand, torque path, base loads, gyroscopics."""
 
 import math
 
@@ -86,13 +86,13 @@ def test_static_bearing_reactions_match_hand_statics(stiff, accel_g):
     a_e = accel_g * G0
     q = jg.static_equilibrium(model, jg.LevelFlight(a_e))
     Fb = _bearing_loads(model, q)
-    T, r1, Ft, Fr, Fa = _hand_gear_forces(case)
+    _T, r1, Ft, Fr, Fa = _hand_gear_forces(case)
     z_g = case.driving_shaft.z_start + case.driving_shaft.node("gear_mesh").z
     a = float(model.mesh.mesh.geometry.a_w)
     P = np.array([r1, 0.0, z_g])
     a_eff = np.array([a_e, G0, 0.0])
     # force of the pinion on the wheel at the pitch point: +F_r x̂ (separating), +F_t ŷ
-    # (pinion driving counter-clockwise about +z), −F_a ẑ (right-hand pinion, MODEL.md §3.2)
+    # (pinion driving counter-clockwise about +z), −F_a ẑ (right-hand pinion, docs/gear-mesh.md#flank-normal-and-projection-vector)
     f_wheel = np.array([Fr, Ft, -Fa])
     for k, (shaft, f_mesh, x_axis, (i, j)) in enumerate(
         ((case.driving_shaft, -f_wheel, 0.0, (0, 1)), (case.driven_shaft, f_wheel, a, (2, 3)))

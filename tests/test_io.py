@@ -29,7 +29,7 @@ def test_response_dataset_layout_and_values():
     assert "docs/conventions.md" in ds.attrs["conventions"]
     texts = [str(v) for k, v in ds.attrs.items() if k != "case_toml"] + [
         str(ds[v].attrs) for v in list(ds.data_vars) + list(ds.coords)]
-    assert not any("MODEL.md" in t or "DESIGN.md" in t for t in texts)
+    assert not any("docs/index.md" in t or "docs/api/index.md" in t for t in texts)
     assert ds.attrs["case_name"] == "centrifuge_rig"
     assert jg.load_case  # provenance: the attribute is the full case file
     assert ds.attrs["case_toml"] == jg.casefile.case_to_toml(case)

@@ -1,4 +1,4 @@
-"""Base motion (MODEL.md §5): level flight, centrifuge arm, general maneuvers."""
+"""Base motion (docs/maneuvers.md): level flight, centrifuge arm, general maneuvers."""
 
 import equinox as eqx
 import jax
@@ -31,7 +31,7 @@ def test_level_flight_profile_and_vmap():
 
 @pytest.mark.parametrize(("rpm", "g"), [(33.8, 10.0), (47.9, 20.0), (58.6, 30.0)])
 def test_rotating_base_centrifuge_arm_levels(rpm, g):
-    # MODEL.md §5/§8B: R = 7.8 m at 33.8 / 47.9 / 58.6 r/min gives 10 / 20 / 30 g (0.5 %)
+    # docs/maneuvers.md#rotating-base-centrifuge, docs/reference-cases.md#b-centrifuge-test-rig: R = 7.8 m at 33.8 / 47.9 / 58.6 r/min gives 10 / 20 / 30 g (0.5 %)
     m = RotatingBase(7.8, rpm)
     omega = rpm * 2 * np.pi / 60
     np.testing.assert_allclose(float(m.centrifugal_acceleration), omega**2 * 7.8, rtol=1e-14)

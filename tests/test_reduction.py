@@ -9,7 +9,7 @@ import pytest
 import jaxgear as jg
 from jaxgear._build import ritz_basis
 
-DUR = dict(duration=0.006, transient=0.01, sample_rate=25600.0)
+DUR = {"duration": 0.006, "transient": 0.01, "sample_rate": 25600.0}
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +43,7 @@ def test_mean_mesh_force_carries_the_input_torque(model):
 @pytest.mark.slow  # several builds and simulations
 def test_modal_truncation_converges_with_the_cutoff(model):
     # the default cut-off (8 kHz) against twice it: summaries within the accuracy targets
-    # of DESIGN.md/issue 8 (1 % bearing loads, 2 % DTE RMS)
+    # of the benchmark targets (1 % bearing loads, 2 % DTE RMS)
     basis, omega = ritz_basis(model, 16000.0)
     assert basis.shape[1] > model.n_modes
     fine = dataclasses.replace(model, basis=jnp.asarray(basis), basis_omega=jnp.asarray(omega))
@@ -58,7 +58,7 @@ def test_modal_truncation_converges_with_the_cutoff(model):
 
 
 def test_mean_contact_stress_matches_iso_6336_2(model):
-    # MODEL.md §3.5: the mean of the Hertzian stress over time within 10 % of the ISO 6336-2
+    # docs/gear-mesh.md#contact-stress: the mean of the Hertzian stress over time within 10 % of the ISO 6336-2
     # nominal σ_H0 for the same (tangential) load F_t = T1 / r1.
     from jaxgear.gear.iso6336 import sigma_H0
 

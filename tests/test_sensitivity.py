@@ -143,7 +143,7 @@ def test_parameter_mapping(model, maneuver):
     case = jg.cases.agb()
     p = sens.get_parameters(model, maneuver, ("mesh.damping_ratio", "bearing2.k_radial",
                                                "bearing2.k_tilt", "overload"))
-    # ζ recovered from c_m = 2 ζ sqrt(k̄ m_e) with the build's inertias (MODEL.md §3.4)
+    # ζ recovered from c_m = 2 ζ sqrt(k̄ m_e) with the build's inertias (docs/gear-mesh.md#time-varying-mesh-stiffness)
     np.testing.assert_allclose(float(p["mesh.damping_ratio"]), case.gear_pair.damping_ratio,
                                rtol=1e-10)
     np.testing.assert_allclose(float(p["bearing2.k_radial"]), case.bearings[1].k_radial)

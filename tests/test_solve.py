@@ -1,4 +1,4 @@
-"""Coupled dynamics (MODEL.md §6–7): torque path, power balance, spectra, overload linearity."""
+"""Coupled dynamics (docs/equations.md, docs/outputs.md): torque path, power balance, spectra, overload linearity."""
 
 import math
 
@@ -12,8 +12,8 @@ import jaxgear as jg
 from jaxgear.metrics import amplitude_spectrum
 
 G0 = 9.80665
-SIM = dict(duration=0.01, transient=0.005, sample_rate=25600.0)  # same everywhere: one compile
-RIG_SIM = dict(duration=0.01, transient=0.005, sample_rate=10240.0)
+SIM = {"duration": 0.01, "transient": 0.005, "sample_rate": 25600.0}  # same everywhere: one compile
+RIG_SIM = {"duration": 0.01, "transient": 0.005, "sample_rate": 10240.0}
 A_E = 5 * G0
 
 _TRACES = [0]
@@ -30,7 +30,7 @@ def _flight(a):
 
 
 def _hand_gear(case):
-    """r_b1, β_b by ISO 21771 from the case data (MODEL.md §3.1) and T_in = P/Ω."""
+    """r_b1, β_b by ISO 21771 from the case data (docs/gear-mesh.md#pair-geometry) and T_in = P/Ω."""
     gp = case.gear_pair
     alpha_t = math.atan(math.tan(gp.pressure_angle_n) / math.cos(gp.helix_angle))
     rb1 = gp.teeth1 * gp.module_n / math.cos(gp.helix_angle) / 2 * math.cos(alpha_t)
@@ -47,8 +47,8 @@ def agb(agb_coarse):
     res_p = jg.simulate(model, _flight(A_E), **SIM)
     res_m = jg.simulate(model, _flight(-A_E), **SIM)
     traces_more = _TRACES[0] - n0 - traces_first
-    return dict(case=case, model=model, res0=res0, res_p=res_p, res_m=res_m,
-                traces=(traces_first, traces_more))
+    return {"case": case, "model": model, "res0": res0, "res_p": res_p, "res_m": res_m,
+                "traces": (traces_first, traces_more)}
 
 
 def test_one_trace_for_several_overloads(agb):
@@ -143,7 +143,7 @@ def test_overload_along_x_is_carried_by_the_bearings(agb):
     for sh in (case.driving_shaft, case.driven_shaft):
         m_tot += sum(sh.material.rho * math.pi / 4 * (s.d_outer**2 - s.d_inner**2) * s.length
                      for s in sh.segments)
-    assert abs(m_tot - 34.3) < 1e-9  # 5.6 + 28.7 kg (MODEL.md §8A)
+    assert abs(m_tot - 34.3) < 1e-9  # 5.6 + 28.7 kg (docs/reference-cases.md#a-accessory-gearbox-stage)
     for r, a in ((rp, A_E), (rm, -A_E)):
         dFx = float(jnp.sum(jnp.mean(r.bearing_loads[:, :, 0] - r0.bearing_loads[:, :, 0], axis=0)))
         assert abs(dFx / (-m_tot * a) - 1.0) < 0.01, (dFx, -m_tot * a)
@@ -156,7 +156,7 @@ def test_summary_names_and_finite(agb):
     out = jg.summarize(agb["res0"])
     assert set(out) == set(jg.SUMMARY_NAMES) and len(out) == len(jg.SUMMARY_NAMES)
     assert all(np.isfinite(float(v)) for v in out.values())
-    rb1, beta_b, T = _hand_gear(agb["case"])
+    _rb1, _beta_b, _T = _hand_gear(agb["case"])
     assert out["mesh_stiffness_fm_amp"] > out["mesh_stiffness_2fm_amp"] > 0
 
 
@@ -189,7 +189,7 @@ def test_extreme_overload_gives_a_result_code_not_an_error(agb):
 @pytest.fixture(scope="module")
 def rig(rig_coarse):
     case, model = rig_coarse  # 40 mm casing (mesh-level checks), built once (conftest.py)
-    return dict(case=case, model=model, res=jg.simulate(model, jg.LevelFlight(0.0), **RIG_SIM))
+    return {"case": case, "model": model, "res": jg.simulate(model, jg.LevelFlight(0.0), **RIG_SIM)}
 
 
 def test_rig_mesh_stiffness_spectrum(rig):

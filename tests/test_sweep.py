@@ -1,4 +1,4 @@
-"""Vectorised sweeps (DESIGN.md): a vmapped sweep equals separate simulations.
+"""Vectorised sweeps (docs/api/index.md): a vmapped sweep equals separate simulations.
 
 With a fixed step size the batched and the unbatched programs take the same steps, so they
 agree to accumulated round-off: ~300 steps of a lightly damped oscillator, each rounding the

@@ -1,4 +1,4 @@
-"""3D Timoshenko beam element matrices for shafts (build time, MODEL.md §2.1).
+"""3D Timoshenko beam element matrices for shafts (build time, docs/shafts.md#timoshenko-beam-element).
 
 The element lies along its local z axis from node 1 (z = 0) to node 2 (z = L). DOFs are
 ``[ux uy uz θx θy θz]`` of node 1 then node 2 (12 in all). Sign conventions (right-handed
@@ -241,7 +241,7 @@ def timoshenko_beam(
     d_inner: Real = 0.0,
     kappa: Real | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Stiffness and consistent mass of a 3D Timoshenko beam element along local z (MODEL.md §2.1).
+    """Stiffness and consistent mass of a 3D Timoshenko beam element along local z (docs/shafts.md#timoshenko-beam-element).
 
     $$K = \\int_0^L B^\\mathsf{T} \\operatorname{diag}(EA, EI, EI, GJ, \\kappa GA, \\kappa GA)\\, B\\, dz,
     \\qquad
@@ -282,7 +282,7 @@ def beam_gyroscopic(
     nu: Real | None = None,
     kappa: Real | None = None,
 ) -> np.ndarray:
-    """Gyroscopic matrix of a 3D Timoshenko beam element per unit spin about +z (MODEL.md §2.1).
+    """Gyroscopic matrix of a 3D Timoshenko beam element per unit spin about +z (docs/shafts.md#timoshenko-beam-element).
 
     $$G = \\rho J \\int_0^L \\left(N_{\\theta x}^\\mathsf{T} N_{\\theta y}
     - N_{\\theta y}^\\mathsf{T} N_{\\theta x}\\right) dz,$$

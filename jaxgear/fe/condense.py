@@ -1,6 +1,6 @@
 """Condensation of linear FE models: Guyan, Craig–Bampton and RBE3-like coupling (build time).
 
-Everything here is NumPy/SciPy and runs once, at build time (MODEL.md §2.3–2.4). DOFs are
+Everything here is NumPy/SciPy and runs once, at build time (docs/shafts.md#guyan-condensation). DOFs are
 node-major with 6 DOF per node in the order ``ux, uy, uz, θx, θy, θz`` (DOF ``6*i + j`` is
 DOF ``j`` of node ``i``) wherever nodes are involved.
 """
@@ -93,7 +93,7 @@ def _slave_solve(K, m: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 
 def guyan(K, masters: ArrayIn) -> np.ndarray:
-    """Guyan (static) condensation basis (MODEL.md §2.3).
+    """Guyan (static) condensation basis (docs/shafts.md#guyan-condensation).
 
     Static equilibrium of the unloaded slaves gives
 
@@ -131,7 +131,7 @@ def craig_bampton(
     n_modes: int | None = None,
     f_cut: Real | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Craig–Bampton basis: Guyan constraint modes plus fixed-interface modes (MODEL.md §2.3).
+    """Craig–Bampton basis: Guyan constraint modes plus fixed-interface modes (docs/shafts.md#guyan-condensation).
 
     $$X = [\\Psi\\ \\ \\Phi] \\begin{bmatrix} X_m \\\\ \\eta \\end{bmatrix}, \\qquad
     \\Psi = T_\\text{Guyan}, \\qquad
@@ -215,7 +215,7 @@ def craig_bampton(
 
 
 def reduce_matrices(T: np.ndarray, *mats) -> tuple[np.ndarray, ...]:
-    """Project matrices onto a reduction basis: $A^* = T^\\mathsf{T} A T$ (MODEL.md §2.3).
+    """Project matrices onto a reduction basis: $A^* = T^\\mathsf{T} A T$ (docs/shafts.md#guyan-condensation).
 
     **Arguments:**
 
@@ -268,7 +268,7 @@ def rigid_body_vectors(positions: ArrayIn) -> np.ndarray:
 
 
 def rbe3_weights(node_coords: ArrayIn, weights: ArrayIn | None = None) -> np.ndarray:
-    """Normalised RBE3 weights $w_i / \\sum_j w_j$ (MODEL.md §2.4).
+    """Normalised RBE3 weights $w_i / \\sum_j w_j$ (docs/shafts.md#condensation-nodes).
 
     **Arguments:**
 
@@ -300,7 +300,7 @@ def rbe3_weights(node_coords: ArrayIn, weights: ArrayIn | None = None) -> np.nda
 def rbe3_coupling(
     ref_point: ArrayIn, node_coords: ArrayIn, weights: ArrayIn | None = None
 ) -> np.ndarray:
-    """Distributing (RBE3-like) coupling of a reference node to translational nodes (MODEL.md §2.4).
+    """Distributing (RBE3-like) coupling of a reference node to translational nodes (docs/shafts.md#condensation-nodes).
 
     With normalised weights $w_i$ ($\\sum w_i = 1$), weighted centroid
     $\\bar x = \\sum w_i x_i$ and $r_i = x_i - \\bar x$, the reference motion is the weighted
@@ -315,7 +315,7 @@ def rbe3_coupling(
     \\theta_\\text{ref} = \\theta.$$
 
     When the reference point is the weighted centroid (a bore centre with a symmetric ring of
-    nodes) its translation is the weighted mean of MODEL.md §2.4; the offset term makes any
+    nodes) its translation is the weighted mean of docs/shafts.md#condensation-nodes; the offset term makes any
     rigid motion of the coupled nodes move the reference node rigidly with them. The coupling
     is an interpolation: it adds no stiffness.
 

@@ -1,4 +1,4 @@
-"""Stepped shafts with rigid disks: Timoshenko beam FE model and its condensation (MODEL.md §2.1, §2.3).
+"""Stepped shafts with rigid disks: Timoshenko beam FE model and its condensation (docs/shafts.md).
 
 Build-time code (NumPy/SciPy). A shaft is a sequence of cylindrical segments laid end to end
 along its axis, from axial coordinate 0. `shaft_fe` meshes it with the Timoshenko elements of
@@ -31,7 +31,7 @@ Z_TOL = 1e-9
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class ShaftFE:
-    """Full (unreduced) Timoshenko-beam model of a stepped shaft (MODEL.md §2.1).
+    """Full (unreduced) Timoshenko-beam model of a stepped shaft (docs/shafts.md#timoshenko-beam-element).
 
     DOFs are node-major, 6 per node, ``ux uy uz θx θy θz`` (DOF ``6*i + j``), in the shaft's
     own frame: axis along +z, axial coordinate `z` from the shaft's start. The model is free
@@ -136,7 +136,7 @@ def shaft_fe(
     required_z: ArrayIn = (),
     max_element_length: Real = 0.01,
 ) -> ShaftFE:
-    """Mesh a stepped, possibly hollow shaft with 3D Timoshenko beam elements (MODEL.md §2.1).
+    """Mesh a stepped, possibly hollow shaft with 3D Timoshenko beam elements (docs/shafts.md#timoshenko-beam-element).
 
     Segment `k` spans $[\\sum_{j<k} L_j, \\sum_{j\\le k} L_j]$. Nodes are placed at every
     segment boundary and every `required_z` (positions closer than `Z_TOL` merge); each
@@ -299,7 +299,7 @@ def condense_shaft(
     origin: ArrayIn = (0.0, 0.0, 0.0),
     n_modes: int = 0,
 ) -> ReducedSubstructure:
-    """Condense a shaft FE model with rigid disks to its condensation nodes (MODEL.md §2.3).
+    """Condense a shaft FE model with rigid disks to its condensation nodes (docs/shafts.md#guyan-condensation).
 
     With the condensation-node DOFs as masters, $T$ is the Guyan basis
     $[I;\\,-K_{ss}^{-1}K_{sm}]$ (`n_modes = 0`) or the Craig–Bampton basis with `n_modes`

@@ -1,4 +1,4 @@
-"""Tooth-surface condensation nodes of a (helical) gear body (build time, MODEL.md §2.5)."""
+"""Tooth-surface condensation nodes of a (helical) gear body (build time, docs/shafts.md#tooth-surface-condensation-nodes)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ def tooth_surface_nodes(
     *,
     z0: Real = 0.0,
 ) -> np.ndarray:
-    """Three condensation nodes per tooth along the helix on the pitch cylinder (MODEL.md §2.5).
+    """Three condensation nodes per tooth along the helix on the pitch cylinder (docs/shafts.md#tooth-surface-condensation-nodes).
 
     In the gear's local frame (z on the bore axis, face from `z0` to `z0 + b`):
 
@@ -36,7 +36,7 @@ def tooth_surface_nodes(
     of Δθ; β = 0 is a spur gear (Δθ = 0). The node radius is
     $r = r_p + x\\, m_n$: with profile shift the whole tooth (tip and root circles) moves out by
     $x m_n$, so the nodes stay at the same relative tooth height; for x = 0 they lie on the
-    reference pitch cylinder $r_p$ of MODEL.md §2.5. The lead $p_z$ (a property of the helix)
+    reference pitch cylinder $r_p$ of docs/shafts.md#tooth-surface-condensation-nodes. The lead $p_z$ (a property of the helix)
     is that of the reference cylinder.
 
     **Arguments:**

@@ -1,4 +1,4 @@
-r"""Hertzian contact stress of the gear mesh (MODEL.md §3.5).
+r"""Hertzian contact stress of the gear mesh (docs/gear-mesh.md#contact-stress).
 
 The flanks at the operating pitch point are modelled as two cylinders in line contact: in
 the **normal section** their radii of curvature are
@@ -10,7 +10,7 @@ from the mesh phase in the plane of action (pure JAX, differentiable, with a smo
 for the entry and exit of tooth pairs).
 
 Conventions (SI): forces in N, lengths in m, stresses in Pa. The mesh phase is in mesh cycles
-($z_1\Omega_1 t/2\pi$, MODEL.md §3.4). Plane-of-action coordinates: roll length $s$ along
+($z_1\Omega_1 t/2\pi$, docs/gear-mesh.md#time-varying-mesh-stiffness). Plane-of-action coordinates: roll length $s$ along
 the transverse line of action from $T_1$ (see :mod:`jaxgear.gear.geometry`) and face-width
 coordinate $w \in [0, b]$ from the front face.
 """
@@ -80,7 +80,7 @@ def hertz_line_contact_stress(
       \frac{1}{E^*} = \frac{1-\nu_1^2}{E_1} + \frac{1-\nu_2^2}{E_2},\qquad
       \rho_{red} = \frac{\rho_1\rho_2}{\rho_1 + \rho_2}$$
 
-    (Johnson, *Contact Mechanics*, §4.2; MODEL.md §3.5). Broadcasts over array inputs.
+    (Johnson, *Contact Mechanics*, §4.2; docs/gear-mesh.md#contact-stress). Broadcasts over array inputs.
 
     **Arguments:**
 
@@ -201,7 +201,7 @@ def contact_line_length(
     r"""Instantaneous total length of the contact lines at mesh phase `phase`.
 
     In the plane of action the contact line of tooth pair $j$ is
-    $s = s_j + (w - b/2)\tan|\beta_b|$, $0 \le w \le b$ (the slices of MODEL.md §3.4, each
+    $s = s_j + (w - b/2)\tan|\beta_b|$, $0 \le w \le b$ (the slices of docs/gear-mesh.md#time-varying-mesh-stiffness, each
     shifted along the path by $z\tan\beta_b$, $z = w - b/2$ from the face-width centre), with
 
     $$s_j = r_{b1}\tan\alpha_{wt0} + r_{b1}\left[\alpha_{wt}(a_w) - \alpha_{wt0}\right]
@@ -296,7 +296,7 @@ def mesh_contact_stress(
     eps: ScalarLike | None = None,
     n_pairs: int | None = None,
 ) -> RealScalar:
-    r"""Hertzian contact stress of the mesh at one instant (MODEL.md §3.5).
+    r"""Hertzian contact stress of the mesh at one instant (docs/gear-mesh.md#contact-stress).
 
     $\sigma_H(t) = \sqrt{|F_n| E^*/(\pi L(t)\rho_{red}(a_w))}$ with $L(t)$ from
     :func:`contact_line_length` and $\rho_{red}$ from :func:`reduced_radius_at_pitch_point`;

@@ -1,11 +1,11 @@
-r"""The gear mesh element as the gearbox uses it (MODEL.md §3).
+r"""The gear mesh element as the gearbox uses it (docs/gear-mesh.md).
 
 :class:`GearMeshElement` wraps the reference element :class:`jaxgear.gear.mesh.GearMesh` with
 what the coupled model needs on top of it: the mean (static) force for the static equilibrium,
 the linearisation for the Ritz basis, the run-time form of the force for the solver
 (:class:`jaxgear.gear.runtime.RuntimeMesh`, the same formula), the validity range of the
 run-time fits (`da_max`) and the per-sample outputs including the Hertzian contact stress
-(MODEL.md §3.5).
+(docs/gear-mesh.md#contact-stress).
 
 The contact-line length behind the contact stress is a small model of its own
 (:class:`AbstractContactLength`): the stiffness model's slice contacts fitted in phase and
@@ -29,10 +29,10 @@ from .runtime import RuntimeMesh
 
 __all__ = [
     "AbstractContactLength",
-    "SliceContactLength",
     "FittedContactLength",
-    "GeometricContactLength",
     "GearMeshElement",
+    "GeometricContactLength",
+    "SliceContactLength",
 ]
 
 

@@ -1,10 +1,10 @@
-r"""Involute gear pair geometry (ISO 21771 conventions), MODEL.md §3.1–3.4.
+r"""Involute gear pair geometry (ISO 21771 conventions), docs/gear-mesh.md.
 
 A :class:`GearPairGeometry` holds the basic data of an external parallel-axis involute gear
 pair (cylindrical, spur or helical) as differentiable JAX scalars; everything else — radii,
 pitches, contact ratios, the operating quantities at an arbitrary operating centre distance
 $a_w$ — is computed on demand by properties and pure module-level functions, so that
-`jax.grad`/`jax.vmap` flow through them (MODEL.md §3.4: $a_w(t) = a + \Delta a(t)$ changes
+`jax.grad`/`jax.vmap` flow through them (docs/gear-mesh.md#time-varying-mesh-stiffness: $a_w(t) = a + \Delta a(t)$ changes
 $\alpha_{wt}$, $g_\alpha$, $\varepsilon_\alpha$ and the backlash at every right-hand-side call).
 
 Conventions (SI: m, rad):
@@ -123,7 +123,7 @@ def inverse_involute(inv: AnyLike) -> Float[Array, ...]:
 
 
 class GearPairGeometry(eqx.Module):
-    r"""Basic geometry of an external involute gear pair (ISO 21771), MODEL.md §3.1.
+    r"""Basic geometry of an external involute gear pair (ISO 21771), docs/gear-mesh.md#pair-geometry.
 
     Build it with :func:`gear_pair` (which fills the default operating centre distance and
     validates the pair; constructing the Module directly only checks the tooth numbers). All array fields are float scalars (differentiable leaves); the
@@ -172,7 +172,7 @@ class GearPairGeometry(eqx.Module):
             if isinstance(z, bool) or not isinstance(z, int) or z < 1:
                 raise ValueError(f"{name}={z!r} must be an integer number of teeth >= 1")
 
-    # ---- derived quantities (MODEL.md §3.1) ----
+    # ---- derived quantities (docs/gear-mesh.md#pair-geometry) ----
 
     @property
     def u(self) -> float:
@@ -320,7 +320,7 @@ def working_centre_distance(geom: GearPairGeometry) -> RealScalar:
 def operating_pressure_angle(geom: GearPairGeometry, a_w: ScalarLike | None = None) -> RealScalar:
     r"""Operating transverse pressure angle, $\cos\alpha_{wt} = a\cos\alpha_t / a_w$.
 
-    MODEL.md §3.1. Raises (through `eqx.error_if`, also under `jit`) when
+    docs/gear-mesh.md#pair-geometry. Raises (through `eqx.error_if`, also under `jit`) when
     $|\cos\alpha_{wt}| > 1$, i.e. when $a_w$ is smaller than $r_{b1} + r_{b2}$.
 
     **Arguments:**
@@ -430,7 +430,7 @@ def contact_points(
 
 
 def path_of_contact(geom: GearPairGeometry, a_w: ScalarLike | None = None) -> RealScalar:
-    r"""Length of the path of contact (MODEL.md §3.1).
+    r"""Length of the path of contact (docs/gear-mesh.md#pair-geometry).
 
     $g_\alpha = \sqrt{r_{a1}^2 - r_{b1}^2} + \sqrt{r_{a2}^2 - r_{b2}^2} - a_w\sin\alpha_{wt}$.
 
@@ -446,7 +446,7 @@ def path_of_contact(geom: GearPairGeometry, a_w: ScalarLike | None = None) -> Re
 
 
 def transverse_contact_ratio(geom: GearPairGeometry, a_w: ScalarLike | None = None) -> RealScalar:
-    r"""Transverse contact ratio $\varepsilon_\alpha = g_\alpha / p_{bt}$ (MODEL.md §3.1).
+    r"""Transverse contact ratio $\varepsilon_\alpha = g_\alpha / p_{bt}$ (docs/gear-mesh.md#pair-geometry).
 
     **Arguments:**
 
@@ -459,7 +459,7 @@ def transverse_contact_ratio(geom: GearPairGeometry, a_w: ScalarLike | None = No
 
 
 def overlap_ratio(geom: GearPairGeometry) -> RealScalar:
-    r"""Overlap ratio $\varepsilon_\beta = b|\sin\beta|/(\pi m_n)$ (MODEL.md §3.1).
+    r"""Overlap ratio $\varepsilon_\beta = b|\sin\beta|/(\pi m_n)$ (docs/gear-mesh.md#pair-geometry).
 
     **Arguments:**
 
@@ -488,7 +488,7 @@ def backlash_change(
 ) -> RealScalar:
     r"""Exact change of the total normal backlash when the centre distance changes by `da`.
 
-    MODEL.md §3.3. With fixed tooth thicknesses, the circumferential backlash on the operating
+    docs/gear-mesh.md. With fixed tooth thicknesses, the circumferential backlash on the operating
     pitch circle is $j_{wt} = p_{wt} - s_{wt1} - s_{wt2}$ with
     $s_{wtk} = 2r_{wk}(s_{tk}/(2r_k) + \operatorname{inv}\alpha_t - \operatorname{inv}\alpha_{wt})$,
     so the transverse backlash along the LoA is
@@ -521,7 +521,7 @@ def backlash_change_linear(
 ) -> RealScalar:
     r"""Linearised change of total normal backlash, $2\,\Delta a\sin\alpha_{wt}\cos\beta_b$.
 
-    MODEL.md §3.3.
+    docs/gear-mesh.md.
 
     **Arguments:**
 
@@ -539,7 +539,7 @@ def backlash_change_linear(
 def force_components(
     geom: GearPairGeometry, F_n: AnyLike, a_w: ScalarLike | None = None
 ) -> tuple[Float[Array, ...], Float[Array, ...], Float[Array, ...]]:
-    r"""Tangential, radial and axial components of the normal mesh force (MODEL.md §3.3).
+    r"""Tangential, radial and axial components of the normal mesh force (docs/gear-mesh.md).
 
     The normal force acts along the flank normal $n$, whose transverse part lies along the
     line of action (at $\alpha_{wt}$ to the common tangent of the operating pitch circles)
@@ -549,7 +549,7 @@ def force_components(
       F_r = F_n\cos\beta_b\sin\alpha_{wt} = F_n\sin\alpha_{wn},\quad
       F_a = F_n\sin\beta_b = F_n\cos\alpha_{wn}\sin\beta_w,$$
 
-    i.e. MODEL.md's $(\alpha, \beta)$ are the **operating normal pressure angle** $\alpha_{wn}$
+    i.e. the textbook $(\alpha, \beta)$ of docs/gear-mesh.md#mesh-force are the **operating normal pressure angle** $\alpha_{wn}$
     and the **operating helix angle** $\beta_w$ (at the operating pitch cylinder, where the
     tangential force makes the torque $F_T r_w$). Using the operating angles keeps
     $F_T r_{w1}$ equal to the pinion torque at any centre distance.
@@ -660,7 +660,7 @@ def gear_pair(
 ) -> GearPairGeometry:
     r"""Build (and validate) the geometry of an external involute gear pair (ISO 21771).
 
-    MODEL.md §3.1. All inputs SI; angles in rad.
+    docs/gear-mesh.md#pair-geometry. All inputs SI; angles in rad.
 
     **Arguments:**
 

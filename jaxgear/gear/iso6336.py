@@ -1,5 +1,5 @@
 r"""ISO 6336 cross-checks: mesh stiffness (ISO 6336-1, method B) and nominal contact stress
-(ISO 6336-2), MODEL.md §3.4–3.5.
+(ISO 6336-2), docs/gear-mesh.md.
 
 These are the standard's simplified relations, used to cross-check the potential-energy
 mesh stiffness (`gear/stiffness.py`) and the Hertzian contact stress (`gear/contact.py`).
@@ -197,7 +197,7 @@ def mesh_stiffness_iso(
     C_R: ScalarLike = 1.0,
     a_w: ScalarLike | None = None,
 ) -> IsoMeshStiffness:
-    r"""ISO 6336-1 method B single and mesh stiffness of the pair (MODEL.md §3.4 cross-check).
+    r"""ISO 6336-1 method B single and mesh stiffness of the pair (docs/gear-mesh.md#time-varying-mesh-stiffness cross-check).
 
     $$c' = c'_{th}\,C_M C_R C_B \cos\beta\,\frac{E}{E_{st}},\qquad
       c_{\gamma\alpha} = c'(0.75\,\varepsilon_\alpha + 0.25),\qquad
@@ -363,7 +363,7 @@ def sigma_H0(
     Z_beta: ScalarLike | None = None,
     Z_eps: ScalarLike | None = None,
 ) -> Float[Array, ...]:
-    r"""Nominal contact stress at the pitch point (ISO 6336-2 §5, MODEL.md §3.5).
+    r"""Nominal contact stress at the pitch point (ISO 6336-2 §5, docs/gear-mesh.md#contact-stress).
 
     $$\sigma_{H0} = Z_H Z_E Z_\varepsilon Z_\beta\sqrt{\frac{F_t}{d_1 b}\frac{u+1}{u}}$$
 

@@ -1,11 +1,11 @@
 r"""The gear mesh element: projection vector, backlash, transmission error, mesh force.
 
-MODEL.md §3.2–3.4. The element joins the two **gear mesh nodes** (the bore centres of pinion
+docs/gear-mesh.md. The element joins the two **gear mesh nodes** (the bore centres of pinion
 and wheel, assumed to lie in the face-width mid-plane of the mesh) with the 12 DOFs
 
     q = [x1 y1 z1 θx1 θy1 θz1  x2 y2 z2 θx2 θy2 θz2]      (m and rad, body frame)
 
-Conventions (all SI; body frame of MODEL.md §1):
+Conventions (all SI; body frame of docs/conventions.md#frames-and-axes):
 
 - **Pair layout.** The pinion (gear 1, driving) axis passes through the origin along z; the
   wheel (gear 2) axis is parallel, at the operating centre distance $a_w$ along the unit
@@ -46,7 +46,7 @@ Conventions (all SI; body frame of MODEL.md §1):
   $\Delta_m = D(\delta + \Delta a\,(n\cdot e_c) - e;\ b(t, \Delta a))$ with the (smoothed)
   dead zone $D$. **Why the $\Delta a\,(n\cdot e_c)$ term:** a radial separation $\Delta a$
   opens *both* flanks by $\Delta a\sin\alpha_{wt}\cos\beta_b$, which is exactly the
-  centre-distance term of the half gap $b(t, \Delta a)$ (MODEL.md §3.3). The translational
+  centre-distance term of the half gap $b(t, \Delta a)$ (docs/gear-mesh.md). The translational
   part of $\delta = V^\top q$ already contains $-\Delta a\,(n\cdot e_c)$ (the loaded-flank
   opening), so using $\delta - e$ against $b(\Delta a)$ would count it twice on the loaded
   flank and not at all on the back flank. With the correction, in loaded-flank contact
@@ -136,14 +136,14 @@ def _check_flank(flank) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# projection vector (MODEL.md §3.2)
+# projection vector (docs/gear-mesh.md#flank-normal-and-projection-vector)
 # --------------------------------------------------------------------------------------------
 
 
 def flank_normal(
     alpha_wt: ScalarLike, beta_b: ScalarLike, gamma: ScalarLike, flank: int = 1
 ) -> Float[Array, " 3"]:
-    r"""Unit normal of the loaded flanks at the contact, in the body frame (MODEL.md §3.2).
+    r"""Unit normal of the loaded flanks at the contact, in the body frame (docs/gear-mesh.md#flank-normal-and-projection-vector).
 
     $$n = \cos\beta_b\,(\sin\alpha_{wt}\,e_c + \sigma\cos\alpha_{wt}\,e_t)
           - \sigma\sin\beta_b\,\hat z,\qquad e_c = (\cos\gamma, \sin\gamma, 0),\
@@ -175,7 +175,7 @@ def flank_normal(
 def projection_vector(
     n: Float[ArrayLike, " 3"], rho1: Float[ArrayLike, " 3"], rho2: Float[ArrayLike, " 3"]
 ) -> Float[Array, " 12"]:
-    r"""Mesh projection vector from the flank normal and the two lever arms (MODEL.md §3.2).
+    r"""Mesh projection vector from the flank normal and the two lever arms (docs/gear-mesh.md#flank-normal-and-projection-vector).
 
     $$\delta = n\cdot(u_1 + \theta_1\times\rho_1) - n\cdot(u_2 + \theta_2\times\rho_2) = V^\top q,
       \qquad V = [\,n;\ \rho_1\times n;\ -n;\ -(\rho_2\times n)\,].$$
@@ -200,7 +200,7 @@ def line_of_action(
     rb2: ScalarLike,
     flank: int = 1,
 ) -> Float[Array, " 12"]:
-    r"""Projection vector $V$ of the mesh at the operating pitch point (MODEL.md §3.2).
+    r"""Projection vector $V$ of the mesh at the operating pitch point (docs/gear-mesh.md#flank-normal-and-projection-vector).
 
     Contact point: the operating pitch point in the face-width mid-plane,
     $\rho_1 = r_{w1}e_c$, $\rho_2 = -r_{w2}e_c$, $r_{wk} = r_{bk}/\cos\alpha_{wt}$; normal $n$
@@ -233,14 +233,14 @@ def line_of_action(
 
 
 # --------------------------------------------------------------------------------------------
-# dead zone (MODEL.md §3.3)
+# dead zone (docs/gear-mesh.md)
 # --------------------------------------------------------------------------------------------
 
 
 def dead_zone(
     x: Float[ArrayLike, "*batch"], b: Float[ArrayLike, "*#batch"]
 ) -> Float[Array, "*batch"]:
-    r"""Exact backlash dead zone (MODEL.md §3.3), not differentiable at $\pm b$.
+    r"""Exact backlash dead zone (docs/gear-mesh.md), not differentiable at $\pm b$.
 
     $D(x; b) = x - b$ for $x > b$, $0$ for $|x| \le b$, $x + b$ for $x < -b$.
 
@@ -258,7 +258,7 @@ def dead_zone(
 def smooth_dead_zone(
     x: Float[ArrayLike, "*batch"], b: Float[ArrayLike, "*#batch"], eps: Float[ArrayLike, "*#batch"]
 ) -> Float[Array, "*batch"]:
-    r"""Smoothed backlash dead zone (MODEL.md §3.3, "Smoothing").
+    r"""Smoothed backlash dead zone (docs/gear-mesh.md, "Smoothing").
 
     $$D_\varepsilon(x; b) = \varepsilon\,\mathrm{softplus}\!\left(\frac{x - b}{\varepsilon}\right)
       - \varepsilon\,\mathrm{softplus}\!\left(\frac{-x - b}{\varepsilon}\right),\qquad
@@ -285,7 +285,7 @@ def smooth_dead_zone(
 def smooth_contact_gate(
     x: Float[ArrayLike, "*batch"], b: Float[ArrayLike, "*#batch"], eps: Float[ArrayLike, "*#batch"]
 ) -> Float[Array, "*batch"]:
-    r"""Smoothed contact indicator, the slope of :func:`smooth_dead_zone` (MODEL.md §3.3).
+    r"""Smoothed contact indicator, the slope of :func:`smooth_dead_zone` (docs/gear-mesh.md).
 
     $$g_\varepsilon(x; b) = \frac{\partial D_\varepsilon}{\partial x}
       = \mathrm{sigmoid}\!\left(\frac{x - b}{\varepsilon}\right)
@@ -313,12 +313,12 @@ def _smooth_dead_zone_db(x, b, eps):
 
 
 # --------------------------------------------------------------------------------------------
-# mesh damping (MODEL.md §3.4)
+# mesh damping (docs/gear-mesh.md#time-varying-mesh-stiffness)
 # --------------------------------------------------------------------------------------------
 
 
 def equivalent_mass(I1: ScalarLike, I2: ScalarLike, rb1: ScalarLike, rb2: ScalarLike) -> Scalar:
-    r"""Equivalent mass of the pair along the line of action (MODEL.md §3.4).
+    r"""Equivalent mass of the pair along the line of action (docs/gear-mesh.md#time-varying-mesh-stiffness).
 
     $$m_e = \frac{I_1 I_2}{I_1 r_{b2}^2 + I_2 r_{b1}^2}
       \quad\left(\frac{1}{m_e} = \frac{r_{b1}^2}{I_1} + \frac{r_{b2}^2}{I_2}\right).$$
@@ -342,7 +342,7 @@ def mesh_damping(
     rb1: ScalarLike,
     rb2: ScalarLike,
 ) -> Scalar:
-    r"""Mesh damping coefficient $c_m = 2\zeta_m\sqrt{\bar k_m m_e}$ (MODEL.md §3.4).
+    r"""Mesh damping coefficient $c_m = 2\zeta_m\sqrt{\bar k_m m_e}$ (docs/gear-mesh.md#time-varying-mesh-stiffness).
 
     $m_e$ from :func:`equivalent_mass`. With it, the torsional mesh mode of two rigid gears
     on a spring $\bar k_m$ and damper $c_m$ has damping ratio $\zeta_m$.
@@ -382,7 +382,7 @@ class AbstractMeshStiffness(eqx.Module):
 
 
 class AbstractTransmissionError(eqx.Module):
-    """A static transmission error $e(t)$ along the flank normal, m (MODEL.md §3.3)."""
+    """A static transmission error $e(t)$ along the flank normal, m (docs/gear-mesh.md)."""
 
     @abc.abstractmethod
     def __call__(self, t: ScalarLike, f_m: ScalarLike, f1: ScalarLike, f2: ScalarLike) -> Scalar:
@@ -390,7 +390,7 @@ class AbstractTransmissionError(eqx.Module):
 
 
 class AbstractBacklash(eqx.Module):
-    """A backlash half gap $b(t, \\Delta a)$ along the flank normal, m (MODEL.md §3.3)."""
+    """A backlash half gap $b(t, \\Delta a)$ along the flank normal, m (docs/gear-mesh.md)."""
 
     b0: eqx.AbstractVar[Scalar]
 
@@ -401,7 +401,7 @@ class AbstractBacklash(eqx.Module):
 
 
 class HarmonicMeshStiffness(AbstractMeshStiffness):
-    r"""Mesh stiffness as a mean plus harmonics of the mesh phase (MODEL.md §3.4).
+    r"""Mesh stiffness as a mean plus harmonics of the mesh phase (docs/gear-mesh.md#time-varying-mesh-stiffness).
 
     $$k_m(\phi, \Delta a) = \bar k + \sum_{j=1}^{H} K_j\cos(2\pi j\phi + \varphi_j),$$
 
@@ -452,7 +452,7 @@ class HarmonicMeshStiffness(AbstractMeshStiffness):
 
 
 class HarmonicError(AbstractTransmissionError):
-    r"""Static (unloaded, geometric) transmission error along the flank normal (MODEL.md §3.3).
+    r"""Static (unloaded, geometric) transmission error along the flank normal (docs/gear-mesh.md).
 
     $$e(t) = \sum_{k=1}^{H} A_k\cos(2\pi k f_m t + \varphi_k)
       + e_1\cos(2\pi f_1 t + \psi_1) + e_2\cos(2\pi f_2 t + \psi_2),$$
@@ -513,7 +513,7 @@ class HarmonicError(AbstractTransmissionError):
 
 
 class Backlash(AbstractBacklash):
-    r"""Backlash half gap along the flank normal (MODEL.md §3.3).
+    r"""Backlash half gap along the flank normal (docs/gear-mesh.md).
 
     $$b(t, \Delta a) = b_0 + r_1\cos(2\pi f_1 t + \psi_1) + r_2\cos(2\pi f_2 t + \psi_2)
       + \tfrac12\,\Delta j_{bn}(\Delta a),$$
@@ -578,7 +578,7 @@ class Backlash(AbstractBacklash):
 
 
 class MeshForce(eqx.Module):
-    r"""Everything the mesh element computes at one state (MODEL.md §3.3).
+    r"""Everything the mesh element computes at one state (docs/gear-mesh.md).
 
     **Fields** (scalars unless stated):
 
@@ -617,7 +617,7 @@ class MeshForce(eqx.Module):
 
 
 class GearMesh(eqx.Module):
-    r"""The gear mesh element between the pinion and wheel mesh nodes (MODEL.md §3.2–3.4).
+    r"""The gear mesh element between the pinion and wheel mesh nodes (docs/gear-mesh.md).
 
     $$\delta = V(\Delta a)^\top q,\quad \Delta_m = D_\varepsilon(\delta - e(t);\ b(t, \Delta a)),
       \quad F_n = k_m(\phi(t), \Delta a)\,\Delta_m + c_m\dot\Delta_m,\quad Q = -F_n V,$$
@@ -671,20 +671,20 @@ class GearMesh(eqx.Module):
         _check_flank(self.flank)
         # bad input raises ValueError throughout jaxgear (not TypeError), hence the noqa
         if not isinstance(self.geometry, GearPairGeometry):
-            raise ValueError(  # noqa: TRY004
+            raise ValueError(
                 f"{name}: geometry must be a GearPairGeometry, got {type(self.geometry).__name__}"
             )
         if not isinstance(self.stiffness, AbstractMeshStiffness):
-            raise ValueError(  # noqa: TRY004
+            raise ValueError(
                 f"{name}: stiffness must be an AbstractMeshStiffness (__call__(phase, da) and "
                 f"mean(da), N/m), got {type(self.stiffness).__name__}"
             )
         if not isinstance(self.error, HarmonicError):
-            raise ValueError(  # noqa: TRY004
+            raise ValueError(
                 f"{name}: error must be a HarmonicError, got {type(self.error).__name__}"
             )
         if not isinstance(self.backlash, Backlash):
-            raise ValueError(  # noqa: TRY004
+            raise ValueError(
                 f"{name}: backlash must be a Backlash, got {type(self.backlash).__name__}"
             )
         for field in ("eps", "c_m", "gamma", "omega1"):
@@ -736,7 +736,7 @@ class GearMesh(eqx.Module):
         return self.geometry.z1 * self.f1
 
     def mesh_phase(self, t: ScalarLike) -> Scalar:
-        r"""Mesh phase $\phi = z_1|\Omega_1|t/2\pi$, mesh cycles, at time `t` (s) (MODEL.md §3.4)."""
+        r"""Mesh phase $\phi = z_1|\Omega_1|t/2\pi$, mesh cycles, at time `t` (s) (docs/gear-mesh.md#time-varying-mesh-stiffness)."""
         return self.f_m * _f(t)
 
     # ---- geometry ----
@@ -747,7 +747,7 @@ class GearMesh(eqx.Module):
         return jnp.stack([jnp.cos(self.gamma), jnp.sin(self.gamma), jnp.zeros_like(self.gamma)])
 
     def center_distance_offset(self, q: Float[ArrayLike, " 12"]) -> Scalar:
-        r"""Centre-distance offset $\Delta a = (u_2 - u_1)\cdot e_c$, m (MODEL.md §3.4).
+        r"""Centre-distance offset $\Delta a = (u_2 - u_1)\cdot e_c$, m (docs/gear-mesh.md#time-varying-mesh-stiffness).
 
         **Arguments:**
 
@@ -827,7 +827,7 @@ class GearMesh(eqx.Module):
         ramp: ScalarLike = 1.0,
         da_max: ScalarLike | None = None,
     ) -> MeshForce:
-        r"""Mesh force and the quantities behind it (MODEL.md §3.3).
+        r"""Mesh force and the quantities behind it (docs/gear-mesh.md).
 
         $$x = \delta - e,\quad \Delta_m = D_\varepsilon(x; b),\quad
           \dot\Delta_m = g_\varepsilon(x; b)\,\dot x + \frac{\partial D_\varepsilon}{\partial b}\dot b,
@@ -894,7 +894,7 @@ class GearMesh(eqx.Module):
     def linearised_stiffness(self, da: ScalarLike = 0.0) -> Float[Array, "12 12"]:
         r"""Linearised (mean, in-contact) mesh stiffness matrix $\bar k_m V V^\top$, N/m.
 
-        Symmetric positive semi-definite of rank one (MODEL.md §3.2, §6 $K_m$).
+        Symmetric positive semi-definite of rank one (docs/gear-mesh.md#flank-normal-and-projection-vector, docs/equations.md#the-equations $K_m$).
 
         **Arguments:**
 
@@ -926,7 +926,7 @@ def gear_mesh(
     I1: ScalarLike | int | None = None,
     I2: ScalarLike | int | None = None,
 ) -> GearMesh:
-    r"""Build a :class:`GearMesh` with defaults filled in (MODEL.md §3.2–3.4).
+    r"""Build a :class:`GearMesh` with defaults filled in (docs/gear-mesh.md).
 
     **Arguments:**
 

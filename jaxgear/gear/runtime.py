@@ -1,6 +1,6 @@
 r"""Run-time form of the mesh force for the solver: cheap to evaluate and to differentiate.
 
-:meth:`jaxgear.gear.mesh.GearMesh.force` is the reference implementation of MODEL.md §3.3 (it
+:meth:`jaxgear.gear.mesh.GearMesh.force` is the reference implementation of docs/gear-mesh.md (it
 also returns every intermediate quantity for the outputs). Inside the time integration only
 the generalised force $Q(t, q, \dot q) = -F_n V(\Delta a)$ on the 12 mesh DOFs is needed, and
 reverse-mode differentiation through the solve evaluates its vector–Jacobian product at every

@@ -1,4 +1,4 @@
-r"""Time-varying mesh stiffness: potential-energy tooth model and slicing (MODEL.md §3.4).
+r"""Time-varying mesh stiffness: potential-energy tooth model and slicing (docs/gear-mesh.md#time-varying-mesh-stiffness).
 
 The mesh stiffness $k_m(\varphi, \Delta a)$ along the line of action (LoA) is the sum of the
 stiffnesses of every tooth pair (and, for helical gears, every thin face-width slice) in
@@ -346,7 +346,7 @@ class MeshContacts(eqx.Module):
 
 
 class SlicedMeshStiffness(AbstractMeshStiffness):
-    r"""Time-varying mesh stiffness by the potential-energy method and slicing (MODEL.md §3.4).
+    r"""Time-varying mesh stiffness by the potential-energy method and slicing (docs/gear-mesh.md#time-varying-mesh-stiffness).
 
     Build with :func:`build_mesh_stiffness`. Call as `k = stiff(phase, da)`:
     mesh stiffness along the line of action, N/m, at mesh phase `phase` (mesh cycles,
@@ -473,7 +473,7 @@ class SlicedMeshStiffness(AbstractMeshStiffness):
         r"""Mesh stiffness along the line of action, N/m.
 
         $k_m(\varphi, \Delta a) = \sum_{k,j} g(s_{kj})\,\Delta b /
-        (c_1(\rho_{1,kj}) + c_2(\rho_{2,kj}) + c_h)$ (module docstring, MODEL.md §3.4).
+        (c_1(\rho_{1,kj}) + c_2(\rho_{2,kj}) + c_h)$ (module docstring, docs/gear-mesh.md#time-varying-mesh-stiffness).
 
         **Arguments:**
 
@@ -520,7 +520,7 @@ def build_mesh_stiffness(
     r_int1: float | None = None,
     r_int2: float | None = None,
 ) -> SlicedMeshStiffness:
-    r"""Build the time-varying mesh stiffness of a gear pair (MODEL.md §3.4).
+    r"""Build the time-varying mesh stiffness of a gear pair (docs/gear-mesh.md#time-varying-mesh-stiffness).
 
     Tabulates the potential-energy tooth compliances (:func:`tooth_compliance`) of each gear on
     `n_profile` equally spaced roll distances covering the active flank plus a margin of
@@ -647,7 +647,7 @@ def stiffness_fourier(
     r"""Mean and one-sided harmonic amplitudes of the mesh stiffness over one mesh period.
 
     With $k_m(\varphi) = \bar k + \sum_{n \ge 1} A_n\cos(2\pi n\varphi + \phi_n)$, returns
-    $\bar k$ and $A_1 \ldots A_N$ (the amplitudes at $f_m, 2f_m, \ldots$, MODEL.md §7), from
+    $\bar k$ and $A_1 \ldots A_N$ (the amplitudes at $f_m, 2f_m, \ldots$, docs/outputs.md), from
     the DFT of `n_phase` equally spaced samples: $A_n = 2|\hat k_n|/n_{phase}$.
 
     **Arguments:**

@@ -1,4 +1,4 @@
-"""Guyan, Craig–Bampton, rigid-body vectors and RBE3 coupling (MODEL.md §2.3–2.4)."""
+"""Guyan, Craig–Bampton, rigid-body vectors and RBE3 coupling (docs/shafts.md#guyan-condensation)."""
 
 import numpy as np
 import pytest

@@ -379,7 +379,7 @@ def test_grounded_shaft_static_body_load_is_exact(n_modes):
     """Shaft held at condensation nodes (b1: ux uy uz θz, b2: ux uy) under a uniform body
     acceleration: the condensed problem K*_ff X_f = −L_f a gives the full model's master
     displacements and support reactions to round-off (Guyan is exact for static loads
-    condensed as Tᵀ F, MODEL.md §2.3)."""
+    condensed as Tᵀ F, docs/shafts.md#guyan-condensation)."""
     fe, sub = _shaft(n_modes)
     a = np.array([3.0 * 9.81, -9.81, 0.5 * 9.81, 0.0, 0.0, 40.0])  # rigid base acceleration
     # full model: shaft material plus disks as rigid bodies
@@ -508,7 +508,7 @@ def test_bad_nodes_and_disks():
 
 
 def test_accessory_gearbox_shafts_weigh_what_the_study_gives():
-    # MODEL.md §8A: driving / driven gear-shaft masses 5.6 kg and 28.7 kg; the condensed
+    # docs/reference-cases.md#a-accessory-gearbox-stage: driving / driven gear-shaft masses 5.6 kg and 28.7 kg; the condensed
     # models carry exactly that mass (translational rigid-body mass R*ᵀ M* R*)
     import jaxgear as jg
     from jaxgear._build import _build_shaft

@@ -1,4 +1,4 @@
-"""Tests of jaxgear.gear.contact (Hertzian contact stress, contact-line length, MODEL.md §3.5)."""
+"""Tests of jaxgear.gear.contact (Hertzian contact stress, contact-line length, docs/gear-mesh.md#contact-stress)."""
 
 import math
 
@@ -195,7 +195,7 @@ def test_contact_positions_follow_pinion_kinematics_when_centre_distance_changes
 
 
 def slicing_length(geom, phases, n_slices):
-    """Independent slicing method (MODEL.md §3.4): thin spur slices, each shifted by w tan β_b."""
+    """Independent slicing method (docs/gear-mesh.md#time-varying-mesh-stiffness): thin spur slices, each shifted by w tan β_b."""
     s_A, s_E, _ = (float(v) for v in G.contact_points(geom))
     p, b = float(geom.p_bt), float(geom.b)
     t, cb = math.tan(abs(float(geom.beta_b))), math.cos(float(geom.beta_b))

@@ -1,4 +1,4 @@
-"""Tests of jaxgear.gear.geometry (ISO 21771 pair geometry, MODEL.md §3.1, §3.3)."""
+"""Tests of jaxgear.gear.geometry (ISO 21771 pair geometry, docs/gear-mesh.md)."""
 
 import math
 
@@ -15,7 +15,7 @@ MM = 1e-3
 
 
 def agb():
-    """The accessory-gearbox pair of MODEL.md §3.1 / §8A."""
+    """The accessory-gearbox pair of docs/gear-mesh.md#pair-geometry, docs/reference-cases.md#a-accessory-gearbox-stage."""
     return G.gear_pair(m_n=4.25 * MM, alpha_n=25 * DEG, beta=15 * DEG, z1=23, z2=57, b=70 * MM)
 
 
@@ -26,9 +26,9 @@ def rig(**kw):
     return G.gear_pair(**{**RIG, **kw})
 
 
-# ---- MODEL.md §3.1 worked values ------------------------------------------------------------
+# ---- docs/gear-mesh.md#pair-geometry worked values ------------------------------------------------------------
 
-# (name, value printed in MODEL.md, unit factor, last printed decimal place)
+# (name, value printed in docs/gear-mesh.md#pair-geometry, unit factor, last printed decimal place)
 WORKED = [
     ("alpha_t", 25.769, DEG, 1e-3),
     ("beta_b", 13.566, DEG, 1e-3),
@@ -58,7 +58,7 @@ def test_reference_pair_basics():
     g = agb()
     assert float(g.a_w) == float(g.a)  # x1 + x2 = 0: default a_w is the reference a
     assert g.u == 57 / 23
-    # mesh frequency at 1500 r/min: 23 * 25 Hz = 575 Hz (MODEL.md §3.1) — a z1 check
+    # mesh frequency at 1500 r/min: 23 * 25 Hz = 575 Hz (docs/gear-mesh.md#pair-geometry) — a z1 check
     assert g.z1 * 1500 / 60 == 575.0
     np.testing.assert_allclose(float(G.total_contact_ratio(g)), 1.4221 + 1.3569, atol=1e-4)
 
@@ -204,7 +204,7 @@ def test_force_components_use_operating_angles():
     # torque balance: F_T on the operating pitch circle = F_n cos β_b on the base circle
     rw1, _ = G.operating_pitch_radii(g, a_w)
     np.testing.assert_allclose(F_T * float(rw1), F_n * math.cos(float(g.beta_b)) * float(g.rb1), rtol=1e-13)
-    # MODEL.md §3.3 form with α = α_wn, β = β_w
+    # docs/gear-mesh.md form with α = α_wn, β = β_w
     al_wn = float(G.operating_normal_pressure_angle(g, a_w))
     be_w = float(G.operating_helix_angle(g, a_w))
     np.testing.assert_allclose(

@@ -1,7 +1,7 @@
-"""Gear mesh element (MODEL.md §3.2–3.4): projection vector, dead zone, TE, backlash, force.
+"""Gear mesh element (docs/gear-mesh.md): projection vector, dead zone, TE, backlash, force.
 
-Reference pair: MODEL.md §3.1 (m_n 4.25 mm, α_n 25°, z 23/57, β 15°, b 70 mm, x = 0);
-spur pair: MODEL.md §8B (m 2 mm, α 20°, z 17/42, b 10 mm).
+Reference pair: docs/gear-mesh.md#pair-geometry (m_n 4.25 mm, α_n 25°, z 23/57, β 15°, b 70 mm, x = 0);
+spur pair: docs/reference-cases.md#b-centrifuge-test-rig (m 2 mm, α 20°, z 17/42, b 10 mm).
 """
 
 import math
@@ -159,7 +159,7 @@ def test_helical_translational_and_torsional_parts(helical, flank):
     # by cos β_b, the axial DOF by sin β_b, equal and opposite on the two gears.
     gamma = 0.4
     alpha, beta_b = float(helical.alpha_wt), float(helical.beta_b)
-    np.testing.assert_allclose(alpha, 25.769 * DEG, atol=1e-3 * DEG)  # MODEL.md §3.1
+    np.testing.assert_allclose(alpha, 25.769 * DEG, atol=1e-3 * DEG)  # docs/gear-mesh.md#pair-geometry
     np.testing.assert_allclose(beta_b, 13.566 * DEG, atol=1e-3 * DEG)
     V = np.asarray(
         line_of_action(helical.alpha_wt, helical.beta_b, gamma, helical.rb1, helical.rb2, flank)
@@ -182,7 +182,7 @@ def test_helical_translational_and_torsional_parts(helical, flank):
 
 
 def test_matches_reference_study_printed_V(helical):
-    # MODEL.md §3.2 prints V with the contact at the base-circle tangency points T1, T2, its
+    # docs/gear-mesh.md#flank-normal-and-projection-vector prints V with the contact at the base-circle tangency points T1, T2, its
     # θz2 counted in the opposite sense, its "+sin β" axial entry (a left-hand pinion in our
     # convention: β_b < 0), and α − γ to be read in the wheel row too.
     alpha, beta, rb1, rb2 = (
@@ -319,7 +319,7 @@ def test_force_balance_lever_arms_and_virtual_work(helical, flank):
     assert F2 @ e_c > 0.0
     assert flank * M1[2] < 0.0 and flank * M2[2] < 0.0
     assert flank * F1[2] > 0.0
-    # components: MODEL.md §3.3 with the operating normal pressure angle and operating helix angle
+    # components: docs/gear-mesh.md with the operating normal pressure angle and operating helix angle
     beta_b = float(helical.beta_b)
     alpha_wn = np.arcsin(np.sin(alpha) * np.cos(beta_b))
     beta_w = np.arctan(np.tan(beta_b) / np.cos(alpha))
@@ -361,7 +361,7 @@ def test_static_mesh_force_from_rotation(spur):
 
 def test_mesh_phase_and_frequencies(helical):
     mesh = _mesh(helical)
-    np.testing.assert_allclose(mesh.f_m, 575.0, rtol=1e-14)  # MODEL.md §3.1: 23 · 25 Hz
+    np.testing.assert_allclose(mesh.f_m, 575.0, rtol=1e-14)  # docs/gear-mesh.md#pair-geometry: 23 · 25 Hz
     np.testing.assert_allclose(mesh.f1, 25.0, rtol=1e-14)
     np.testing.assert_allclose(mesh.f2, 25.0 * 23 / 57, rtol=1e-14)
     np.testing.assert_allclose(mesh.mesh_phase(1.0 / 575.0), 1.0, rtol=1e-14)

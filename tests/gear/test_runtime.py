@@ -70,8 +70,8 @@ def _rel(a, b):
 
 def _fns(mesh, t, ramp, da_max):
     rt = RuntimeMesh.from_mesh(mesh, da_max)
-    ref = lambda q, qd: mesh.force(t, q, qd, ramp).generalized_force  # noqa: E731
-    new = lambda q, qd: rt.generalized_force(t, q, qd, ramp)  # noqa: E731
+    ref = lambda q, qd: mesh.force(t, q, qd, ramp).generalized_force
+    new = lambda q, qd: rt.generalized_force(t, q, qd, ramp)
     return ref, new
 
 

@@ -1,4 +1,4 @@
-"""Tests of the time-varying mesh stiffness (jaxgear/gear/stiffness.py), MODEL.md §3.4."""
+"""Tests of the time-varying mesh stiffness (jaxgear/gear/stiffness.py), docs/gear-mesh.md#time-varying-mesh-stiffness."""
 
 import math
 
@@ -25,12 +25,12 @@ STEEL = {"E1": 206e9, "nu1": 0.3, "E2": 206e9, "nu2": 0.3}
 
 
 def rig_geom():
-    # centrifuge rig spur pair (MODEL.md §8B): m 2 mm, 20°, z 17/42, b 10 mm
+    # centrifuge rig spur pair (docs/reference-cases.md#b-centrifuge-test-rig): m 2 mm, 20°, z 17/42, b 10 mm
     return gear_pair(m_n=2e-3, alpha_n=20 * DEG, beta=0.0, z1=17, z2=42, b=10e-3)
 
 
 def agb_geom():
-    # accessory-gearbox helical pair (MODEL.md §3.1, §8A)
+    # accessory-gearbox helical pair (docs/gear-mesh.md#pair-geometry, docs/reference-cases.md#a-accessory-gearbox-stage)
     return gear_pair(m_n=4.25e-3, alpha_n=25 * DEG, beta=15 * DEG, z1=23, z2=57, b=70e-3)
 
 
