@@ -633,7 +633,7 @@ class StudySpec:
 
     def run(self, *, progress: bool | Callable = False) -> StudyResult:
         """Build the case's model and run (or resume) the study."""
-        from .gearbox import build
+        from ._build import build
 
         model = build(self.case)
         return study(model, self.parameters, n=self.n, store=self.store,

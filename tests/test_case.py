@@ -88,7 +88,7 @@ def _write_modified(tmp_path, old, new):
         ('name = "centrifuge_rig"', 'name = "centrifuge_rig"\ncolour = "red"', r"unknown field\(s\) \['colour'\] in Case"),
         ('type = "box"', 'type = "Sphere"', r"casing\.type: unknown casing type 'Sphere'; known types are 'box', 'matrix', 'mesh'"),
         ('type = "box"', 'type = "Box"', r"casing\.type: unknown casing type 'Box'; .* \(did you mean 'box'\?\)$"),
-        ('type = "linear"', 'type = "lineer"', r"bearings\[0\]\.type: unknown bearing type 'lineer'; known types are 'linear' \(did you mean 'linear'\?\)"),
+        ('type = "linear"', 'type = "lineer"', r"bearings\[0\]\.type: unknown bearing type 'lineer'; known types are .*'linear'.* \(did you mean 'linear'\?\)"),
         ("[operating]", "[operating]\nspeed_rpm = 1.0", r"malformed TOML"),
     ],
 )
@@ -120,7 +120,10 @@ def test_missing_field(tmp_path):
 
 def test_registry_finds_types_by_subclass_and_rejects_abstract():
     assert sorted(jg.CasingSpec.spec_types()) == ["box", "matrix", "mesh", "rigid"]
-    assert jg.BearingSpec.spec_types() == {"linear": jg.Bearing}
+    # the package's own bearing type (test files may define more in the same process)
+    types = jg.BearingSpec.spec_types()
+    assert types["linear"] is jg.Bearing
+    assert all(issubclass(c, jg.BearingSpec) for c in types.values())
     assert jg.CasingSpec.spec_type("BoxCasing") is jg.BoxCasing  # old names stay valid
     assert jg.CasingSpec.spec_type(None) is jg.BoxCasing
     assert jg.BearingSpec.spec_type(None) is jg.Bearing

@@ -73,7 +73,8 @@ def test_overload_outputs_written(overload):
     with open(out / "summary.csv", newline="") as fh:
         rows = list(csv.reader(fh))
     assert rows[0] == ["overload_g", *jg.SUMMARY_NAMES]
-    assert [float(x[0]) for x in rows[1:]] == list(OVERLOADS)
+    assert rows[1][0] == "g"  # the units row
+    assert [float(x[0]) for x in rows[2:]] == list(OVERLOADS)
     with xr.open_dataset(out / "results.nc", engine="h5netcdf") as ds:
         assert ds.sizes["overload_g"] == len(OVERLOADS)
         np.testing.assert_allclose(ds["bearing1_x_mean"].values,

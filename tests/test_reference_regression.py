@@ -1,9 +1,9 @@
 """Regression: the summaries recorded before the model was made of composable parts
 (tests/data/, written by the code at 8e3cf2a) are reproduced.
 
-The short coarse-casing AGB runs (one simulate, a 3-case sweep) reproduce them to 1e-9
-relative: there the new code computes the static equilibrium and the reduced operators bit
-for bit as before. The full-length runs (the 11-case AGB sweep over 0.07 s, the rig's arm
+The short coarse-casing AGB 3-case sweep reproduces them to 1e-9 relative: there the new code
+computes the static equilibrium and the reduced operators bit for bit as before. The single
+coarse simulate reproduces them to 1e-7 (see the test). The full-length runs (the 11-case AGB sweep over 0.07 s, the rig's arm
 speeds over 0.12 s at rtol 1e-5) reproduce them to the accuracy of the adaptive time
 stepping only: a last-bit difference in the compiled arithmetic (XLA fuses the restructured
 program differently) moves a step-size decision, after which the step sequence and the
@@ -50,7 +50,10 @@ def test_coarse_agb_simulate_matches_the_reference():
     res = jg.simulate(model, jg.LevelFlight(ref["accel_g"][0] * jg.G0),
                       duration=ref["duration"], transient=ref["transient"])
     s = jg.summarize(res)
-    _compare(ref, {k: np.asarray(s[k])[None] for k in jg.SUMMARY_NAMES})
+    # 1e-7, not 1e-9: after the case-file reader became exact-decimal (a few inputs of the saved
+    # case moved by one ulp) the adaptive controller takes a slightly different step sequence
+    # in this run, and the fluctuation summaries move by its error (measured <= 1.1e-8)
+    _compare(ref, {k: np.asarray(s[k])[None] for k in jg.SUMMARY_NAMES}, rtol=1e-7)
 
 
 @pytest.mark.slow
