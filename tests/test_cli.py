@@ -84,6 +84,7 @@ def _check_outputs(out: pathlib.Path, n_cases: int, pngs):
         [".jaxgear-outputs", "results.nc", "summary.csv", *(f"{n}.png" for n in pngs)])
 
 
+@pytest.mark.slow  # two fresh subprocess runs, compile included (~45 s)
 def test_run_builtin_end_to_end_twice_cached_and_no_stale_files(tmp_path, cache_dir):
     import time
 
@@ -192,6 +193,7 @@ def test_bad_input_one_line_nonzero_no_output(tmp_path, monkeypatch, capsys, arg
     assert not [p for p in tmp_path.iterdir() if ".partial-" in p.name]
 
 
+@pytest.mark.slow  # its own compile of a failing run (~20 s)
 def test_solver_failure(tmp_path, cli_main):
     # in-process: the compile is the cost either way, the JAX import is saved
     case = _bad(tmp_path, "max_steps = 200000", "max_steps = 5")
@@ -326,6 +328,7 @@ def test_subcommand_registry():
     assert cli.parse_load_factor("0,0,5") == (0.0, 0.0, 5.0)
 
 
+@pytest.mark.slow  # two in-process runs at different load factors (~30 s)
 def test_load_factor_vector_against_overload(tmp_path, cli_main):
     """--load-factor 0,0,5 loads the bearings axially with 5x what 1 g along x loads them
     radially (Σ bearing forces balance the rotor's inertia), and is recorded in results.nc."""

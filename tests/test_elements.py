@@ -230,6 +230,7 @@ class _Scale(eqx.Module):
         return self.s0 * (1.0 + 0.5 * jnp.sin(2 * jnp.pi * t / 0.1))
 
 
+@pytest.mark.slow  # gradients of the statics at two times plus FD (~28 s)
 def test_profile_parameter_has_a_gradient(coarse_case):
     model = jg.build(coarse_case)
 
@@ -275,6 +276,7 @@ def test_result_message():
     assert jg.result_message(batch).startswith("case 1: backlash half gap b < 0")
 
 
+@pytest.mark.slow  # a rebuild and an FD gradient (~22 s)
 def test_tree_at_on_E_equals_a_rebuild_and_has_a_gradient(coarse_case):
     """Young's modulus is stored once per material: a tree_at on the shafts' and the gear
     pair's E gives the model built from the case with those moduli (stiffness matrix, mesh

@@ -192,6 +192,7 @@ def test_gyroscopic_couple_on_bearings_static(stiff):
         assert abs(d[i, 1] + d[j, 1]) < 1e-2 * abs(d[i, 1])
 
 
+@pytest.mark.slow  # two rotating-base compiles (~27 s)
 def test_steady_rotation_folded_into_linear_operators(agb):
     """RotatingBase (constant Ω): the folded operators give the same η̈ as forming the
     rotating-frame terms at every evaluation (centripetal, Euler, Coriolis, gyroscopic)."""

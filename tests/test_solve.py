@@ -160,6 +160,7 @@ def test_summary_names_and_finite(agb):
     assert out["mesh_stiffness_fm_amp"] > out["mesh_stiffness_2fm_amp"] > 0
 
 
+@pytest.mark.slow  # two compiles of a diverging run (~27 s)
 def test_unstable_setting_raises_instead_of_nan(agb):
     bad = eqx.tree_at(lambda m: m.modal_damping_ratio, agb["model"], jnp.asarray(-5.0))
     # one line naming what went wrong (a runaway state leaves the mesh's range or the solver
@@ -228,6 +229,7 @@ def _oscillator(solver, k, *, adaptive, adjoint=None):
     return sol
 
 
+@pytest.mark.slow  # compiles diffrax Tsit5 and the unrolled form, fixed and adaptive (~30 s)
 def test_unrolled_tsit5_is_diffrax_tsit5():
     """UnrolledTsit5 = diffrax.Tsit5: same fixed-step values and dense output, same gradient."""
     import diffrax as dfx

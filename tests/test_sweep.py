@@ -27,6 +27,7 @@ def model(agb_coarse):
     return agb_coarse[1]  # 40 mm casing, built once per session (conftest.py)
 
 
+@pytest.mark.slow  # a sweep and three separate simulations (~40 s)
 def test_sweep_equals_separate_simulations(model):
     sw = jg.sweep(model, accel_g=jnp.array(ACCEL_G), **SIM)
     np.testing.assert_array_equal(np.asarray(sw.overload_g), ACCEL_G)
