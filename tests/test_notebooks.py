@@ -13,7 +13,7 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 #: notebooks run only in the slow tier (the sensitivity-and-design walkthrough differentiates
 #: and optimises through the full solve: minutes even with JAXGEAR_QUICK=1)
-SLOW = {"02_overload_sweep", "03_sensitivity_and_design"}
+SLOW = {"01_quickstart", "02_overload_sweep", "03_sensitivity_and_design"}
 
 
 def test_all_notebooks_found():

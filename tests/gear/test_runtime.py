@@ -86,6 +86,7 @@ def test_force_equals_reference(mesh):
     assert max(gates) > 0.9 and min(gates) < 0.1
 
 
+@pytest.mark.slow  # jacfwd and jacrev of both forms over many states (~22 s)
 def test_jacobians_equal_reference(mesh):
     """∂Q/∂q and ∂Q/∂q̇ by jacfwd and jacrev equal those of the reference to 1e-8."""
     for t, q, qd, ramp in _states(6, seed=1):
