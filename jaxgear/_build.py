@@ -70,6 +70,10 @@ def _geometry(case: Case):
             d_f2=gp.root_diameter2 or None,
         )
     except ValueError as e:
+        if str(e).startswith("a_w ="):  # name the case-file key the user wrote
+            given = (f"center_distance_mm = {gp.center_distance * 1e3:.4g}"
+                     if gp.center_distance > 0 else "center_distance_mm = 0 (the standard one)")
+            raise CaseError(f"gear_pair.{given}: {e}") from None
         raise CaseError(f"gear_pair: {e}") from None
 
 

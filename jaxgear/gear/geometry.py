@@ -780,19 +780,19 @@ def _check_pair(g: GearPairGeometry) -> None:
     rb1, rb2, ra1, ra2 = float(g.rb1), float(g.rb2), float(g.ra1), float(g.ra2)
     rf1, rf2, m_n = float(g.rf1), float(g.rf2), float(g.m_n)
     if not (math.isfinite(a_w) and a_w > 0.0):
-        raise ValueError(f"a_w={a_w!r} m: the operating centre distance must be > 0")
+        raise ValueError(f"a_w = {a_w * 1e3:.4g} mm: the operating centre distance must be > 0")
     cos_wt = a * math.cos(float(g.alpha_t)) / a_w
     if abs(cos_wt) > 1.0:
         raise ValueError(
-            f"a_w={a_w!r} m gives |cos alpha_wt|={abs(cos_wt):.6g} > 1: the operating centre "
-            f"distance must be >= rb1 + rb2 = {rb1 + rb2!r} m"
+            f"a_w = {a_w * 1e3:.4g} mm gives |cos alpha_wt| = {abs(cos_wt):.6g} > 1: the "
+            f"operating centre distance must be >= rb1 + rb2 = {(rb1 + rb2) * 1e3:.4g} mm"
         )
     for k, (ra, rf_other) in enumerate(((ra1, rf2), (ra2, rf1)), start=1):
         c = a_w - ra - rf_other
         if c < 0.0:
             raise ValueError(
-                f"a_w={a_w!r} m: tip of gear {k} (ra{k}={ra!r} m) hits the root of the mating "
-                f"gear: tip/root clearance c={c!r} m < 0"
+                f"a_w = {a_w * 1e3:.4g} mm: tip of gear {k} (ra{k} = {ra * 1e3:.4g} mm) hits the "
+                f"root of the mating gear: tip/root clearance c = {c * 1e3:.4g} mm < 0"
             )
     for k, (ra, rb) in enumerate(((ra1, rb1), (ra2, rb2)), start=1):
         if not ra > rb:

@@ -278,12 +278,12 @@ def test_rejects_tip_inside_base_circle():
 
 
 def test_rejects_centre_distance_below_base_radii():
-    with pytest.raises(ValueError, match=r"a_w=0\.05 m gives \|cos alpha_wt\|=1\.1\d* > 1"):
+    with pytest.raises(ValueError, match=r"a_w = 50 mm gives \|cos alpha_wt\| = 1\.1\d* > 1: .* >= rb1 \+ rb2 = \d+\.\d+ mm"):
         rig(a_w=50 * MM)
 
 
 def test_rejects_centre_distance_without_tip_clearance():
-    with pytest.raises(ValueError, match=r"tip/root clearance c=-.* < 0"):
+    with pytest.raises(ValueError, match=r"a_w = 58\.4 mm: .*tip/root clearance c = -\d\.\d+ mm < 0"):
         rig(a_w=(59 - 0.6) * MM)
 
 
@@ -302,7 +302,7 @@ def test_rejects_centre_distance_without_tip_clearance():
         ({"ha": 0.0}, r"ha=0\.0"),
         ({"hf": -1.0}, r"hf=-1\.0"),
         ({"rho_f": -0.1}, r"rho_f=-0\.1"),
-        ({"a_w": -0.1}, r"a_w=-0\.1 m"),
+        ({"a_w": -0.1}, r"a_w = -100 mm"),
     ],
 )
 def test_rejects_bad_inputs(kw, msg):
