@@ -10,7 +10,6 @@ the library default). Prints DOF counts, wall times, the radial seat stiffness
 1 / (K*⁻¹)_xx, 1 / (K*⁻¹)_yy of every bore (N/m) and the first condensed natural frequency.
 """
 
-import os
 import sys
 import tempfile
 import time
@@ -22,6 +21,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np
 import scipy.linalg
 
+import jaxgear as jg
 from jaxgear.fe import casing as C
 
 AGB = {
@@ -87,8 +87,6 @@ def main(sizes):
 
 if __name__ == "__main__":
     # JAX's persistent compilation cache: a second run of the study does not recompile
-    jax.config.update("jax_compilation_cache_dir", os.path.join(
-        os.environ.get("JAXGEAR_CACHE", os.path.expanduser("~/.cache/jaxgear")), "jax"))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jg.io.enable_compilation_cache()  # the same cache as the jaxgear command
     args = [float(a) for a in sys.argv[1:]]
     main(args or [0.03, 0.02, 0.015, C.build_box_casing.__kwdefaults__["mesh_size"]])

@@ -22,6 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+import jaxgear as jg
 from jaxgear.gear.geometry import gear_pair, transverse_contact_ratio
 from jaxgear.gear.iso6336 import mesh_stiffness_iso
 from jaxgear.gear.stiffness import build_mesh_stiffness, stiffness_fourier
@@ -105,7 +106,5 @@ def main():
 
 if __name__ == "__main__":
     # JAX's persistent compilation cache: a second run of the study does not recompile
-    jax.config.update("jax_compilation_cache_dir", os.path.join(
-        os.environ.get("JAXGEAR_CACHE", os.path.expanduser("~/.cache/jaxgear")), "jax"))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jg.io.enable_compilation_cache()  # the same cache as the jaxgear command
     main()

@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import os
 import pathlib
 import sys
 import time
@@ -381,7 +380,5 @@ def _cli(argv=None):
 
 if __name__ == "__main__":
     # JAX's persistent compilation cache: a second run of the study does not recompile
-    jax.config.update("jax_compilation_cache_dir", os.path.join(
-        os.environ.get("JAXGEAR_CACHE", os.path.expanduser("~/.cache/jaxgear")), "jax"))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jg.io.enable_compilation_cache()  # the same cache as the jaxgear command
     sys.exit(_cli())

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import os
 import pathlib
 import time
 
@@ -97,7 +96,5 @@ def main():
 
 if __name__ == "__main__":
     # JAX's persistent compilation cache: a second run of the study does not recompile
-    jax.config.update("jax_compilation_cache_dir", os.path.join(
-        os.environ.get("JAXGEAR_CACHE", os.path.expanduser("~/.cache/jaxgear")), "jax"))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jg.io.enable_compilation_cache()  # the same cache as the jaxgear command
     main()
