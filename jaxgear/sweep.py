@@ -259,6 +259,12 @@ def _sharded_run(fn, sh_dyn, sh_static, dyn, static, mesh, per_dev, group_size):
         out = jax.lax.map(lambda gr: fn(sh, eqx.combine(gr, static)), grouped)
         return jax.tree_util.tree_map(lambda y: y.reshape(per_dev * group_size, *y.shape[2:]), out)
 
+    if mesh.devices.size == 1:
+        # one device: no shard_map needed. (lineax's linear solves, used by the static
+        # equilibrium's root find, fail inside jax.shard_map with jax 0.10 / lineax 0.1.1: the
+        # vector's ShapeDtypeStruct carries the manual-axis sharding that the operator's lacks;
+        # see docs/scale-out.md, "Known limitations".)
+        return local(sh_dyn, dyn)
     return jax.shard_map(local, mesh=mesh, in_specs=(jax.sharding.PartitionSpec(), spec),
                          out_specs=spec, check_vma=False)(sh_dyn, dyn)
 

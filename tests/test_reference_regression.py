@@ -1,9 +1,12 @@
 """Regression: the summaries recorded before the model was made of composable parts
 (tests/data/, written by the code at 8e3cf2a) are reproduced.
 
-The short coarse-casing AGB 3-case sweep reproduces them to 1e-9 relative: there the new code
-computes the static equilibrium and the reduced operators bit for bit as before. The single
-coarse simulate reproduces them to 1e-7 (see the test). The full-length runs (the 11-case AGB sweep over 0.07 s, the rig's arm
+The short coarse-casing AGB runs (one simulate, a 3-case sweep) reproduced them to 1e-9
+relative when the refactor was made (the static equilibrium and the reduced operators bit for
+bit as before); since the case-file reader reads decimals exactly, a few inputs of the saved
+cases load one ulp away from the values they were recorded with, the adaptive controller takes
+a slightly different step sequence, and the fluctuation summaries move by its error (measured
+<= 3.1e-8): they assert 1e-7. The full-length runs (the 11-case AGB sweep over 0.07 s, the rig's arm
 speeds over 0.12 s at rtol 1e-5) reproduce them to the accuracy of the adaptive time
 stepping only: a last-bit difference in the compiled arithmetic (XLA fuses the restructured
 program differently) moves a step-size decision, after which the step sequence and the
@@ -62,7 +65,7 @@ def test_coarse_agb_sweep_matches_the_reference():
     model = jg.build(jg.load_case(DATA / "agb_coarse_reference_case.toml"))
     sw = jg.sweep(model, accel_g=jnp.asarray(ref["accel_g"]), keep_responses=False,
                   duration=ref["duration"], transient=ref["transient"])
-    _compare(ref, sw.summary)
+    _compare(ref, sw.summary, rtol=1e-7)  # as the single simulate above (step sequence)
 
 
 @pytest.mark.slow

@@ -191,6 +191,10 @@ def test_sweep_device_errors(model):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "known limitation (docs/scale-out.md): lineax 0.1.1 linear solves, used by the static "
+    "equilibrium's optimistix root find, fail inside jax.shard_map with jax 0.10 ('pytree does "
+    "not match out_structure'); strict, so the fix is noticed"))
 def test_sharded_gearbox_sweep_equals_unsharded(tmp_path):
     script = textwrap.dedent('''
         import dataclasses
