@@ -46,7 +46,10 @@ def model(agb_coarse):
 
 @pytest.fixture(scope="module")
 def run(model):
-    design = BoundedDesign(NAMES, [1e8] * 4, [5e9] * 4)
+    # lower bound 3e8 N/m (the baseline is 5e8): at 1e8 N/m and ±50 g the journals move about
+    # 150 µm, the centre-distance offset leaves the ±0.06 m_n range the mesh model is fitted
+    # over, and the re-simulation (rightly) fails with RESULTS.center_distance_out_of_range
+    design = BoundedDesign(NAMES, [3e8] * 4, [5e9] * 4)
     obj = EnvelopeObjective(model, design, ENVELOPE, metric="dte_std", temperature=0.02,
                             penalty=0.02, **SETTINGS)
     return obj, optimize(obj, steps=4)
