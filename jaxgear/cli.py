@@ -279,6 +279,14 @@ def _override(case, args, source: str):
             case = dataclasses.replace(
                 case, casing=dataclasses.replace(case.casing, mesh_size=args.mesh_size * 1e-3))
     except CaseError as e:
+        # name the option the user typed, with the value as typed (mesh size in mm)
+        flags = {"duration": ("--duration", args.duration),
+                 "transient": ("--transient", args.transient),
+                 "sample_rate": ("--sample-rate", args.sample_rate),
+                 "mesh_size": ("--mesh-size", args.mesh_size)}
+        if e.field in flags and e.expected:
+            flag, typed = flags[e.field]
+            raise CLIError(f"{source}: {flag} {typed:g}: {e.expected}") from None
         raise CLIError(f"{source}: command-line override: {e}") from None
     return case
 
