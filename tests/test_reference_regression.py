@@ -32,7 +32,7 @@ import jaxgear as jg
 DATA = pathlib.Path(__file__).parent / "data"
 
 
-def _compare(ref: dict, summary: dict, rtol: float = 1e-9, names=None) -> None:
+def _mismatches(ref: dict, summary: dict, rtol: float = 1e-9, names=None) -> list[str]:
     """Every recorded summary against the new one. The references were recorded under the
     old names: a fluctuation recorded as `*_rms` (about the mean) is now `*_std`
     (`jg.metrics.RENAMED`), so it is compared under its new name."""
@@ -44,7 +44,7 @@ def _compare(ref: dict, summary: dict, rtol: float = 1e-9, names=None) -> None:
         err = float(np.max(np.abs(got - want))) / scale
         if not err <= rtol:
             bad.append(f"{name}: relative error {err:.2e}")
-    assert not bad, "; ".join(bad)
+    return bad
 
 
 def test_coarse_agb_simulate_matches_the_reference():
@@ -56,7 +56,7 @@ def test_coarse_agb_simulate_matches_the_reference():
     # 1e-7, not 1e-9: after the case-file reader became exact-decimal (a few inputs of the saved
     # case moved by one ulp) the adaptive controller takes a slightly different step sequence
     # in this run, and the fluctuation summaries move by its error (measured <= 1.1e-8)
-    _compare(ref, {k: np.asarray(s[k])[None] for k in jg.SUMMARY_NAMES}, rtol=1e-7)
+    assert _mismatches(ref, {k: np.asarray(s[k])[None] for k in jg.SUMMARY_NAMES}, rtol=1e-7) == []
 
 
 @pytest.mark.slow
@@ -65,7 +65,8 @@ def test_coarse_agb_sweep_matches_the_reference():
     model = jg.build(jg.load_case(DATA / "agb_coarse_reference_case.toml"))
     sw = jg.sweep(model, accel_g=jnp.asarray(ref["accel_g"]), keep_responses=False,
                   duration=ref["duration"], transient=ref["transient"])
-    _compare(ref, sw.summary, rtol=1e-7)  # as the single simulate above (step sequence)
+    # as the single simulate above (step sequence)
+    assert _mismatches(ref, sw.summary, rtol=1e-7) == []
 
 
 @pytest.mark.slow
@@ -73,8 +74,9 @@ def test_agb_overload_sweep_matches_the_reference():
     ref = json.loads((DATA / "agb_sweep_reference.json").read_text())
     model = jg.build(jg.load_case(DATA / "agb_reference_case.toml"))
     sw = jg.sweep(model, accel_g=jnp.asarray(ref["accel_g"]), keep_responses=False)
-    _compare(ref, sw.summary, rtol=1e-8, names=[k for k in ref["summary"] if k.endswith("_mean")])
-    _compare(ref, sw.summary, rtol=1e-4)
+    means = [k for k in ref["summary"] if k.endswith("_mean")]
+    assert _mismatches(ref, sw.summary, rtol=1e-8, names=means) == []
+    assert _mismatches(ref, sw.summary, rtol=1e-4) == []
 
 
 @pytest.mark.slow
@@ -87,4 +89,4 @@ def test_rig_arm_speed_sweep_matches_the_reference():
     speeds = jnp.asarray(ref["speeds_rpm"])
     man = eqx.filter_vmap(lambda s: jg.RotatingBase(7.8, speed_rpm=s))(speeds)
     sw = jg.sweep(model, maneuvers=man, keep_responses=False)
-    _compare(ref, sw.summary, rtol=1e-3)
+    assert _mismatches(ref, sw.summary, rtol=1e-3) == []
