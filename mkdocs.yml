@@ -24,17 +24,22 @@ nav:
       - Maneuvers: maneuvers.md
       - Equations of motion: equations.md
       - Reduced basis and solver: solver.md
+      - Modes and Campbell diagrams: modes.md
+      - Periodic steady state and speed sweeps: steady-state.md
+      - Gear trains: gear-trains.md
   - Using jaxgear:
       - Case file: case-file.md
       - Outputs: outputs.md
       - Reference cases: reference-cases.md
       - Scale-out and studies: scale-out.md
+      - Shaft design: shaft-design.md
   - API reference:
       - api/index.md
       - Cases and build: api/cases.md
       - Maneuvers and simulation: api/simulate.md
       - Metrics and sweeps: api/metrics.md
       - Sensitivities and design: api/gradients.md
+      - Modes, steady state and speed sweeps: api/steady.md
       - Elements: api/elements.md
 
 validation:

@@ -27,6 +27,14 @@ _EXPORTS: dict[str, str] = {
     "RESULTS": ".results",
     "result_message": ".results",
     "Bearing": ".case",
+    "BallBearing": ".case",
+    "RollerBearing": ".case",
+    "RollingBearingSpec": ".case",
+    "RollingBearing": ".rolling",
+    "loaded_model": ".rolling",
+    "life_metrics": ".life",
+    "mission_life": ".life",
+    "static_life": ".life",
     "BearingSpec": ".case",
     "CasingSpec": ".case",
     "RigidCasing": ".case",
@@ -53,6 +61,7 @@ _EXPORTS: dict[str, str] = {
     "RotatingBase": ".maneuver",
     "SUMMARY_NAMES": ".metrics",
     "summarize": ".metrics",
+    "summary_names": ".metrics",
     "JaxgearWarning": ".metrics",
     "SampleRateWarning": ".metrics",
     "Response": ".solve",
@@ -69,33 +78,58 @@ _EXPORTS: dict[str, str] = {
     "BoundedDesign": ".design",
     "EnvelopeObjective": ".design",
     "optimize": ".design",
+    "ShaftDesignObjective": ".design",
+    "MetricLimit": ".design",
+    "ShaftStress": ".design",
+    "FrequencyMargin": ".design",
+    "BearingLife": ".design",
+    "AbstractConstraint": ".design",
+    "DesignPoint": ".design",
     "enable_compilation_cache": ".io",
     "study": ".study",
     "open_study": ".study",
     "read_spec": ".study",
     "StudyResult": ".study",
+    "Modes": ".modes",
+    "modes": ".modes",
+    "campbell": ".modes",
+    "campbell_data": ".modes",
+    "PeriodicLoad": ".maneuver",
+    "SteadyState": ".steady",
+    "SpeedSweep": ".steady",
+    "steady_state": ".steady",
+    "speed_sweep": ".steady",
+    "Train": ".train",
+    "build_train": ".train",
+    "load_train": ".train",
 }
 
 # subpackages and modules reachable as attributes (`jg.cases.agb()`, `jg.metrics`, ...)
 _SUBMODULES = ("cases", "case", "casefile", "metrics", "io", "plot", "units", "solve", "sweep",
                "gearbox", "maneuver", "bearing", "sensitivity", "design", "substructure", "fe",
-               "gear", "results", "study", "sampling")
+               "gear", "results", "study", "sampling", "modes", "steady", "geometry",
+               "train")
 
 __all__ = [
     "G0",
     "RESULTS",
     "SUMMARY_NAMES",
     "AbstractBearing",
+    "AbstractConstraint",
     "AbstractManeuver",
+    "BallBearing",
     "Bearing",
+    "BearingLife",
     "BearingSpec",
     "BoundedDesign",
     "BoxCasing",
     "Case",
     "CaseError",
     "CasingSpec",
+    "DesignPoint",
     "Disk",
     "EnvelopeObjective",
+    "FrequencyMargin",
     "GearPair",
     "Gearbox",
     "GeneralManeuver",
@@ -105,25 +139,44 @@ __all__ = [
     "Material",
     "MatrixCasing",
     "MeshCasing",
+    "MetricLimit",
+    "Modes",
     "Node",
     "Operating",
+    "PeriodicLoad",
     "ReducedSubstructure",
     "Response",
     "RigidCasing",
+    "RollerBearing",
+    "RollingBearing",
+    "RollingBearingSpec",
     "RotatingBase",
     "SampleRateWarning",
     "Sensitivities",
     "Settings",
     "Shaft",
+    "ShaftDesignObjective",
     "ShaftSegment",
+    "ShaftStress",
+    "SpeedSweep",
+    "SteadyState",
     "StudyResult",
     "Sweep",
+    "Train",
     "__version__",
     "build",
+    "build_train",
+    "campbell",
+    "campbell_data",
     "cases",
     "enable_compilation_cache",
     "envelope_sensitivities",
+    "life_metrics",
     "load_case",
+    "load_train",
+    "loaded_model",
+    "mission_life",
+    "modes",
     "open_study",
     "optimize",
     "read_spec",
@@ -131,9 +184,13 @@ __all__ = [
     "save_case",
     "sensitivities",
     "simulate",
+    "speed_sweep",
     "static_equilibrium",
+    "static_life",
+    "steady_state",
     "study",
     "summarize",
+    "summary_names",
     "sweep",
     "sweep_parameter",
 ]
@@ -172,6 +229,7 @@ if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from ._build import build as build
     from .bearing import AbstractBearing as AbstractBearing
     from .bearing import LinearBearing as LinearBearing
+    from .case import BallBearing as BallBearing
     from .case import Bearing as Bearing
     from .case import BearingSpec as BearingSpec
     from .case import BoxCasing as BoxCasing
@@ -186,32 +244,56 @@ if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from .case import Node as Node
     from .case import Operating as Operating
     from .case import RigidCasing as RigidCasing
+    from .case import RollerBearing as RollerBearing
+    from .case import RollingBearingSpec as RollingBearingSpec
     from .case import Settings as Settings
     from .case import Shaft as Shaft
     from .case import ShaftSegment as ShaftSegment
     from .casefile import load_case as load_case
     from .casefile import save_case as save_case
+    from .design import AbstractConstraint as AbstractConstraint
+    from .design import BearingLife as BearingLife
     from .design import BoundedDesign as BoundedDesign
+    from .design import DesignPoint as DesignPoint
     from .design import EnvelopeObjective as EnvelopeObjective
+    from .design import FrequencyMargin as FrequencyMargin
+    from .design import MetricLimit as MetricLimit
+    from .design import ShaftDesignObjective as ShaftDesignObjective
+    from .design import ShaftStress as ShaftStress
     from .design import optimize as optimize
     from .gearbox import Gearbox as Gearbox
     from .io import enable_compilation_cache as enable_compilation_cache
+    from .life import life_metrics as life_metrics
+    from .life import mission_life as mission_life
+    from .life import static_life as static_life
     from .maneuver import AbstractManeuver as AbstractManeuver
     from .maneuver import GeneralManeuver as GeneralManeuver
     from .maneuver import LevelFlight as LevelFlight
+    from .maneuver import PeriodicLoad as PeriodicLoad
     from .maneuver import RotatingBase as RotatingBase
     from .metrics import SUMMARY_NAMES as SUMMARY_NAMES
     from .metrics import JaxgearWarning as JaxgearWarning
     from .metrics import SampleRateWarning as SampleRateWarning
     from .metrics import summarize as summarize
+    from .metrics import summary_names as summary_names
+    from .modes import Modes as Modes
+    from .modes import campbell as campbell
+    from .modes import campbell_data as campbell_data
+    from .modes import modes as modes
     from .results import RESULTS as RESULTS
     from .results import result_message as result_message
+    from .rolling import RollingBearing as RollingBearing
+    from .rolling import loaded_model as loaded_model
     from .sensitivity import Sensitivities as Sensitivities
     from .sensitivity import envelope_sensitivities as envelope_sensitivities
     from .sensitivity import sensitivities as sensitivities
     from .solve import Response as Response
     from .solve import simulate as simulate
     from .solve import static_equilibrium as static_equilibrium
+    from .steady import SpeedSweep as SpeedSweep
+    from .steady import SteadyState as SteadyState
+    from .steady import speed_sweep as speed_sweep
+    from .steady import steady_state as steady_state
     from .study import StudyResult as StudyResult
     from .study import open_study as open_study
     from .study import read_spec as read_spec
@@ -220,4 +302,7 @@ if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from .sweep import Sweep as Sweep
     from .sweep import sweep as sweep
     from .sweep import sweep_parameter as sweep_parameter
+    from .train import Train as Train
+    from .train import build_train as build_train
+    from .train import load_train as load_train
     from .units import G0 as G0

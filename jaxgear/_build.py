@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from .case import BoxCasing, Case, CaseError, MatrixCasing, MeshCasing, RigidCasing
+from .case import Case, CaseError
 from .fe.shaft import condense_shaft, shaft_fe
 from .gear import geometry as geo
 from .gear.contact import default_n_pairs
@@ -30,6 +30,7 @@ from .gear.element import (
 )
 from .gear.mesh import Backlash, HarmonicError, gear_mesh
 from .gearbox import Gearbox
+from .train import Train
 
 __all__ = ["DA_MAX_MODULES", "build", "mesh_flexibility_captured", "ritz_basis"]
 
@@ -49,7 +50,11 @@ def _shaft_origin(case: Case, which: str) -> tuple[float, float, float]:
 
 
 def _geometry(case: Case):
-    gp = case.gear_pair
+    return _pair_geometry(case.gear_pair, "gear_pair")
+
+
+def _pair_geometry(gp, where: str):
+    """The ISO 21771 geometry of the gear pair `gp` (errors name it as `where`)."""
     try:
         return geo.gear_pair(
             m_n=gp.module_n,
@@ -73,8 +78,8 @@ def _geometry(case: Case):
         if str(e).startswith("a_w ="):  # name the case-file key the user wrote
             given = (f"center_distance_mm = {gp.center_distance * 1e3:.4g}"
                      if gp.center_distance > 0 else "center_distance_mm = 0 (the standard one)")
-            raise CaseError(f"gear_pair.{given}: {e}") from None
-        raise CaseError(f"gear_pair: {e}") from None
+            raise CaseError(f"{where}.{given}: {e}") from None
+        raise CaseError(f"{where}: {e}") from None
 
 
 def _centre_distance(case: Case) -> float:
@@ -83,6 +88,11 @@ def _centre_distance(case: Case) -> float:
 
 def _build_shaft(case: Case, which: str):
     shaft = case.driving_shaft if which == "driving" else case.driven_shaft
+    return _condense(shaft, which, _shaft_origin(case, which), f"{which}_shaft")
+
+
+def _condense(shaft, name: str, origin, where: str):
+    """The condensed substructure of the case shaft `shaft` (its start at `origin`, m)."""
     mat = shaft.material
     segs = [(s.length, s.d_outer, s.d_inner) for s in shaft.segments]
     req = [n.z for n in shaft.nodes] + [d.z for d in shaft.disks]
@@ -93,16 +103,16 @@ def _build_shaft(case: Case, which: str):
             fe,
             [(n.name, n.kind, n.z) for n in shaft.nodes],
             [(d.name, d.z, d.mass, d.Id, d.Ip) for d in shaft.disks],
-            name=which,
-            origin=_shaft_origin(case, which),
+            name=name,
+            origin=origin,
         )
     except ValueError as e:
-        raise CaseError(f"{which}_shaft: {e}") from None
+        raise CaseError(f"{where}: {e}") from None
 
 
 def _with_modulus(sub, E: float):
     """The substructure with its material's modulus as its one stiffness parameter."""
-    return dataclasses.replace(sub, E=jnp.asarray(E), E_ref=E)
+    return sub.with_modulus(E)
 
 
 def _bore_centres(case: Case, shafts) -> list[tuple[float, float, float]]:
@@ -114,52 +124,24 @@ def _bore_centres(case: Case, shafts) -> list[tuple[float, float, float]]:
 
 
 def _build_casing(case: Case, shafts, cache_dir):
-    from .fe import casing as fc
+    """The condensed casing the case's casing spec asks for (one registry:
+    `jaxgear.fe.casing.casing_superelement`), or None for rigid ground."""
+    from .fe.casing import casing_superelement
 
-    c = case.casing
-    if isinstance(c, RigidCasing):
-        return None  # every bearing to rigid ground: no casing DOFs
-    names = tuple(b.casing_node for b in case.bearings)
+    # a spec type without a registered builder raises TypeError naming it (the registry's)
     try:
-        if isinstance(c, BoxCasing):
-            return _with_modulus(fc.build_box_casing(
-                center=c.center,
-                size=c.size,
-                wall=c.wall,
-                end_wall=c.end_wall,
-                bore_centers=_bore_centres(case, shafts),
-                bore_radii=c.bore_radii,
-                bore_names=names,
-                measurement_point=c.measurement_point,
-                foot_size=(c.foot_size, c.foot_size),
-                E=c.material.E,
-                nu=c.material.nu,
-                rho=c.material.rho,
-                mesh_size=c.mesh_size,
-                cache_dir=cache_dir,
-            ), c.material.E)
-        if isinstance(c, MatrixCasing):
-            pos = np.asarray(c.node_positions).reshape(-1, 3)
-            nodes = [(n, k, tuple(p)) for n, k, p in zip(c.node_names, c.node_kinds, pos)]
-            return fc.casing_from_matrices(c.K_path, c.M_path, nodes)
-        if isinstance(c, MeshCasing):
-            return _with_modulus(fc.casing_from_mesh(
-                c.path,
-                bore_node_sets=dict(zip(names, c.bore_node_sets)),
-                measurement_node_set=c.measurement_node_set,
-                fixed_node_set=c.fixed_node_set,
-                E=c.material.E,
-                nu=c.material.nu,
-                rho=c.material.rho,
-            ), c.material.E)
+        return casing_superelement(case.casing, bore_centers=_bore_centres(case, shafts),
+                                   bore_names=tuple(b.casing_node for b in case.bearings),
+                                   cache_dir=cache_dir)
     except ValueError as e:
         raise CaseError(f"casing: {e}") from None
-    raise CaseError(f"casing: unsupported casing type {type(c).__name__}")
 
 
-def _shaft_diameter_at_gear(shaft) -> float:
-    """Outer diameter of the shaft segment under the gear-mesh node, m."""
-    z = next(n.z for n in shaft.nodes if n.kind == "gear_mesh")
+def _shaft_diameter_at_gear(shaft, z: float | None = None) -> float:
+    """Outer diameter of the shaft segment under the gear (at axial position `z`; default:
+    the first gear-mesh node), m."""
+    if z is None:
+        z = next(n.z for n in shaft.nodes if n.kind == "gear_mesh")
     end = 0.0
     for s in shaft.segments:
         end += s.length
@@ -171,37 +153,60 @@ def _shaft_diameter_at_gear(shaft) -> float:
 def _bore_radii(case: Case, geom) -> tuple[float, float]:
     """Gear-body inner radii for the tooth stiffness: the case's bores, by default the shaft's
     outer diameter at the gear (the gear body ends where the shaft begins)."""
-    gp = case.gear_pair
+    return _pair_bore_radii(case.gear_pair, geom, (case.driving_shaft, None),
+                            (case.driven_shaft, None), "gear_pair")
+
+
+def _pair_bore_radii(gp, geom, at1, at2, where: str) -> tuple[float, float]:
+    """`_bore_radii` of the pair `gp` whose gears sit on the shafts `at1 = (shaft, z)`, `at2`
+    (z: the gear's axial position, None: the shaft's first gear-mesh node)."""
     out = []
-    for k, d, shaft in ((1, gp.bore_diameter1, case.driving_shaft),
-                        (2, gp.bore_diameter2, case.driven_shaft)):
+    for k, d, (shaft, z) in ((1, gp.bore_diameter1, at1), (2, gp.bore_diameter2, at2)):
         rf = float(geom.rf1 if k == 1 else geom.rf2)
         given = d > 0
-        d = d if given else _shaft_diameter_at_gear(shaft)
+        d = d if given else _shaft_diameter_at_gear(shaft, z)
         if not 0.5 * d < rf:
             what = f"bore_diameter{k}_mm = {d * 1e3:.4g}" if given else (
                 f"bore_diameter{k}_mm = 0 (the {shaft.name} shaft's outer diameter at the gear, "
                 f"{d * 1e3:.4g} mm)")
             raise CaseError(
-                f"gear_pair.{what}: the bore must be smaller than the root diameter "
+                f"{where}.{what}: the bore must be smaller than the root diameter "
                 f"{2e3 * rf:.4g} mm"
             )
         out.append(0.5 * d)
     return out[0], out[1]
 
 
+def _polar_inertia(sub) -> float:
+    """Rigid rotation inertia of a condensed shaft about its axis (sum of the θz block of its
+    condensed mass), kg m²."""
+    i = np.arange(5, 6 * len(sub.node_names), 6)
+    return float(np.sum(np.asarray(sub.M)[np.ix_(i, i)]))
+
+
 def _build_mesh(case: Case, geom, shafts, da_max: float):
+    Ip = [_polar_inertia(s) for s in shafts]
+    r_int = None if case.gear_pair.stiffness_model == "iso6336" else _bore_radii(case, geom)
+    mesh = _pair_mesh(case.gear_pair, geom, r_int, omega1=case.operating.speed,
+                      gamma=case.gear_pair.position_angle, flank=1, I1=Ip[0], I2=Ip[1],
+                      da_max=da_max, where="gear_pair")
+    return mesh, Ip
+
+
+def _pair_mesh(gp, geom, r_int, *, omega1, gamma, flank, I1, I2, da_max, where, phase0=0.0):
+    """The reference mesh element (`jaxgear.gear.mesh.gear_mesh`) of the pair `gp`: its fitted
+    stiffness (`r_int`: gear-body bore radii, unused by ISO 6336), TE, runout and backlash;
+    `phase0`: its mesh phase at t = 0, cycles (a gear train's mesh phasing: the TE's mesh
+    harmonics k are shifted by 2πk·phase0 with it)."""
     from .gear.iso6336 import mesh_stiffness_iso
     from .gear.mesh import HarmonicMeshStiffness
     from .gear.stiffness import build_mesh_stiffness, fit_error, fit_fourier_stiffness
 
-    gp = case.gear_pair
     mat = gp.material
     if gp.stiffness_model == "iso6336":
         k = float(mesh_stiffness_iso(geom, E=mat.E).k_mean)
         stiff = HarmonicMeshStiffness(k, jnp.zeros(0), jnp.zeros(0))
     else:
-        r_int = _bore_radii(case, geom)
         exact = build_mesh_stiffness(
             geom, E1=mat.E, nu1=mat.nu, E2=mat.E, nu2=mat.nu,
             n_slices=gp.n_slices if float(geom.beta) != 0.0 else 1,
@@ -214,12 +219,14 @@ def _build_mesh(case: Case, geom, shafts, da_max: float):
         err = fit_error(stiff)
         if err > 1e-3:
             raise CaseError(
-                f"gear_pair.contact_smoothing = {gp.contact_smoothing!r} m: the run-time fit of "
+                f"{where}.contact_smoothing = {gp.contact_smoothing!r} m: the run-time fit of "
                 f"the mesh stiffness is off by {err:.1e} of its mean (limit 1e-3); use a wider "
                 f"entry/exit smoothing (e.g. 5 % of the base pitch, {0.05 * float(geom.p_bt):.2e} m)"
             )
     n_h = len(gp.te_amplitudes)
     phases = gp.te_phases if gp.te_phases else (0.0,) * n_h
+    if phase0:
+        phases = tuple(p + 2.0 * math.pi * (k + 1) * phase0 for k, p in enumerate(phases))
     error = HarmonicError(
         amplitudes=jnp.asarray(gp.te_amplitudes, dtype=float).reshape(n_h),
         phases=jnp.asarray(phases, dtype=float).reshape(n_h),
@@ -234,33 +241,48 @@ def _build_mesh(case: Case, geom, shafts, da_max: float):
     b0 = 0.5 * gp.backlash
     backlash = Backlash(b0=b0, runout1=min(gp.runout1 * sgap, 0.45 * b0),
                         runout2=min(gp.runout2 * sgap, 0.45 * b0))
-    Ip = []
-    for s in shafts:
-        # rigid rotation inertia about the axis: sum of the θz block of the condensed mass
-        i = np.arange(5, 6 * len(s.node_names), 6)
-        Ip.append(float(np.sum(np.asarray(s.M)[np.ix_(i, i)])))
     eps = gp.backlash_smoothing if gp.backlash_smoothing > 0 else None
-    return gear_mesh(
+    mesh = gear_mesh(
         geom,
         stiff,
-        omega1=case.operating.speed,
-        gamma=gp.position_angle,
-        flank=1,
+        omega1=omega1,
+        gamma=gamma,
+        flank=flank,
         error=error,
         backlash=backlash,
         eps=eps,
         zeta=gp.damping_ratio,
-        I1=Ip[0],
-        I2=Ip[1],
-    ), Ip
+        I1=I1,
+        I2=I2,
+    )
+    return dataclasses.replace(mesh, phase0=float(phase0)) if phase0 else mesh
 
 
-def build(case: Case, *, cache_dir: str | pathlib.Path | None = None) -> Gearbox:
+def _mesh_element(gp, geom, mesh, da_max: float) -> GearMeshElement:
+    """The gearbox's mesh element of the pair `gp` around the reference element `mesh`."""
+    mat = gp.material
+    if gp.stiffness_model == "iso6336":
+        contact = GeometricContactLength(geom, default_n_pairs(geom))
+    else:
+        from .gear.stiffness import fit_fourier_stiffness
+
+        # the contact length of the sliced model's own contacts, fitted like the stiffness
+        contact = FittedContactLength(fit_fourier_stiffness(
+            SliceContactLength(mesh.stiffness.exact), da_max=da_max))
+    # the gear material's modulus is stored once, in the mesh element (stiffness, damping
+    # and contact stress follow it)
+    return GearMeshElement(dataclasses.replace(mesh, E=jnp.asarray(mat.E), E_ref=mat.E),
+                           nu1=jnp.asarray(mat.nu), nu2=jnp.asarray(mat.nu), contact=contact,
+                           da_max=jnp.asarray(da_max))
+
+
+def build(case: Case | Train, *, cache_dir: str | pathlib.Path | None = None) -> Gearbox:
     """Build the condensed gearbox model of `case` (NumPy/SciPy/scikit-fem, runs once).
 
     **Arguments:**
 
-    - `case`: a :class:`jaxgear.Case`.
+    - `case`: a :class:`jaxgear.Case` (or a :class:`jaxgear.Train`: then
+      :func:`jaxgear.build_train`).
     - `cache_dir`: where the condensed casing is cached (default `$JAXGEAR_CACHE` or
       `~/.cache/jaxgear`).
 
@@ -274,8 +296,13 @@ def build(case: Case, *, cache_dir: str | pathlib.Path | None = None) -> Gearbox
             "jaxgear.build: JAX is in float32 mode; jaxgear needs float64: call "
             "jax.config.update('jax_enable_x64', True) (or set JAX_ENABLE_X64=1) before building"
         )
+    from .train import build_train
+
+    if isinstance(case, Train):  # a gear train (docs/gear-trains.md)
+        return build_train(case, cache_dir=cache_dir)
     if not isinstance(case, Case):
-        raise CaseError(f"build: expected a jaxgear.Case, got {type(case).__name__}")
+        raise CaseError(f"build: expected a jaxgear.Case or jaxgear.Train, got "
+                        f"{type(case).__name__}")
     geom = _geometry(case)
     shafts = (_with_modulus(_build_shaft(case, "driving"), case.driving_shaft.material.E),
               _with_modulus(_build_shaft(case, "driven"), case.driven_shaft.material.E))
@@ -312,18 +339,13 @@ def build(case: Case, *, cache_dir: str | pathlib.Path | None = None) -> Gearbox
 
     da_max = DA_MAX_MODULES * case.gear_pair.module_n
     mesh, Ip = _build_mesh(case, geom, shafts, da_max)
-    mat = case.gear_pair.material
-    if case.gear_pair.stiffness_model == "iso6336":
-        contact = GeometricContactLength(geom, default_n_pairs(geom))
-    else:
-        from .gear.stiffness import fit_fourier_stiffness
-
-        # the contact length of the sliced model's own contacts, fitted like the stiffness
-        contact = FittedContactLength(fit_fourier_stiffness(
-            SliceContactLength(mesh.stiffness.exact), da_max=da_max))
     op = case.operating
     z1, z2 = case.gear_pair.teeth1, case.gear_pair.teeth2
     omega1 = op.speed
+    # bearings that need their shaft's speed (a rolling bearing's cage speed, docs/bearings.md)
+    spin = {"driving": omega1, "driven": -omega1 * z1 / z2}
+    bearings = [el.with_shaft_speed(spin[b.shaft]) if hasattr(el, "with_shaft_speed") else el
+                for b, el in zip(case.bearings, bearings)]
     # load coupling damping from its damping ratio and the driven line's inertia (with the
     # pinion line reflected through the ratio)
     J_out = Ip[1] + Ip[0] * (z2 / z1) ** 2
@@ -334,11 +356,7 @@ def build(case: Case, *, cache_dir: str | pathlib.Path | None = None) -> Gearbox
         substructures=subs,
         offsets=offsets,
         bearings=tuple(bearings),
-        # the gear material's modulus is stored once, in the mesh element (stiffness, damping
-        # and contact stress follow it)
-        mesh=GearMeshElement(dataclasses.replace(mesh, E=jnp.asarray(mat.E), E_ref=mat.E),
-                             nu1=jnp.asarray(mat.nu), nu2=jnp.asarray(mat.nu), contact=contact,
-                             da_max=jnp.asarray(da_max)),
+        mesh=_mesh_element(case.gear_pair, geom, mesh, da_max),
         mesh_dofs=mesh_dofs,
         input_dof=input_dofs[5],
         output_dof=output_dofs[5],
@@ -365,9 +383,20 @@ def build(case: Case, *, cache_dir: str | pathlib.Path | None = None) -> Gearbox
 def _linear_system(model: Gearbox):
     M = np.array(model.mass_matrix())
     K = np.array(model.stiffness_matrix())
-    md = np.asarray(model.mesh_dofs)
-    K[np.ix_(md, md)] += np.asarray(model.mesh.mesh.linearised_stiffness(0.0))
+    for el, dofs in zip(model.meshes, model.meshes_dofs):
+        md = np.asarray(dofs)
+        K[np.ix_(md, md)] += np.asarray(el.mesh.linearised_stiffness(0.0))
     return 0.5 * (K + K.T), 0.5 * (M + M.T)
+
+
+def _mesh_vectors(model: Gearbox, n: int) -> list[np.ndarray]:
+    """Each mesh's projection vector V in full coordinates, (n,) each."""
+    out = []
+    for el, dofs in zip(model.meshes, model.meshes_dofs):
+        V = np.zeros(n)
+        V[np.asarray(dofs)] = np.asarray(el.mesh.projection(0.0))
+        out.append(V)
+    return out
 
 
 def ritz_basis(
@@ -376,11 +405,11 @@ def ritz_basis(
     """Mass-normalised undamped modes of the linear system with the mean mesh stiffness.
 
     Keeps every mode below `cutoff_hz` (at least 6), and also every mode up to
-    `max_factor × cutoff_hz` that stores at least `mesh_energy` of its strain energy in the
-    mesh spring (`k̄ (Vᵀφ)² / ω²`): the mesh modes carry the dynamic transmission error and
-    must not be cut off even for small, stiff gearboxes (the rig's mesh mode is near 9 kHz).
-    Then adds the static mesh correction vector (see the code). Returns `(Φ, ω)`, Φ of shape
-    (n, m), mass-normalised, ω ascending.
+    `max_factor × cutoff_hz` that stores at least `mesh_energy` of its strain energy in a
+    mesh spring (`k̄ (Vᵀφ)² / ω²`, the largest over the meshes): the mesh modes carry the
+    dynamic transmission error and must not be cut off even for small, stiff gearboxes (the
+    rig's mesh mode is near 9 kHz). Then adds one static mesh correction vector per mesh (see
+    the code). Returns `(Φ, ω)`, Φ of shape (n, m), mass-normalised, ω ascending.
     """
     K, M = _linear_system(model)
     lam, vec = scipy.linalg.eigh(K, M)
@@ -395,18 +424,19 @@ def ritz_basis(
     keep = (f <= cutoff_hz) | ((frac >= mesh_energy) & (f <= max_factor * cutoff_hz))
     keep[:6] = True
     Phi = vec[:, keep]
-    # Static mesh correction (modal truncation augmentation): add the static shape of a unit
-    # mesh force, ψ = K⁻¹V, M-orthogonalised against the kept modes, and re-diagonalise, so
-    # that the basis holds the full quasi-static mesh compliance (Vᵀ K⁻¹ V) whatever the
-    # cut-off. It adds one Ritz vector near the residual mesh frequency.
-    md = np.asarray(model.mesh_dofs)
-    Vf = np.zeros(K.shape[0])
-    Vf[md] = np.asarray(model.mesh.mesh.projection(0.0))
-    psi = np.linalg.solve(K, Vf)
-    psi = psi - Phi @ (Phi.T @ (M @ psi))
-    nrm = np.sqrt(psi @ M @ psi)
-    if nrm > 1e-12 * np.sqrt((np.linalg.solve(K, Vf)) @ M @ np.linalg.solve(K, Vf)):
-        B = np.concatenate([Phi, (psi / nrm)[:, None]], axis=1)
+    # Static mesh correction (modal truncation augmentation): per mesh, add the static shape
+    # of a unit mesh force, ψ = K⁻¹V, M-orthogonalised against the kept modes (and the
+    # corrections of the meshes before it), and re-diagonalise, so that the basis holds the
+    # full quasi-static compliance of every mesh (Vᵀ K⁻¹ V) whatever the cut-off. Each adds
+    # one Ritz vector near its residual mesh frequency.
+    B = Phi
+    for Vf in _mesh_vectors(model, K.shape[0]):
+        psi = np.linalg.solve(K, Vf)
+        psi = psi - B @ (B.T @ (M @ psi))
+        nrm = np.sqrt(psi @ M @ psi)
+        if nrm > 1e-12 * np.sqrt((np.linalg.solve(K, Vf)) @ M @ np.linalg.solve(K, Vf)):
+            B = np.concatenate([B, (psi / nrm)[:, None]], axis=1)
+    if B.shape[1] > Phi.shape[1]:
         lam_r, X = scipy.linalg.eigh(B.T @ K @ B, B.T @ M @ B)
         Phi, w_keep = B @ X, np.sqrt(lam_r)
     else:
@@ -415,23 +445,28 @@ def ritz_basis(
 
 
 def _mesh_energy_fraction(model: Gearbox, vec: np.ndarray, w: np.ndarray) -> np.ndarray:
-    md = np.asarray(model.mesh_dofs)
-    V = np.asarray(model.mesh.mesh.projection(0.0))
-    kbar = float(model.mesh.mesh.stiffness.mean(0.0))
-    return kbar * (V @ vec[md, :]) ** 2 / w**2
+    frac = None
+    for el, dofs in zip(model.meshes, model.meshes_dofs):
+        md = np.asarray(dofs)
+        V = np.asarray(el.mesh.projection(0.0))
+        kbar = float(el.mesh.stiffness.mean(0.0))
+        f = kbar * (V @ vec[md, :]) ** 2 / w**2
+        frac = f if frac is None else np.maximum(frac, f)
+    return frac
 
 
 def mesh_flexibility_captured(model: Gearbox) -> float:
     """Fraction of the static mesh-direction flexibility `Vᵀ K⁻¹ V` that the basis represents.
 
     `Σ_kept (Vᵀφ_i)²/ω_i²` over `Vᵀ K⁻¹ V` (K with the mean mesh stiffness); 1 means the
-    quasi-static mesh compliance is fully in the basis.
+    quasi-static mesh compliance is fully in the basis. For a gear train: the least over its
+    meshes.
     """
     K, _ = _linear_system(model)
-    md = np.asarray(model.mesh_dofs)
-    V = np.zeros(K.shape[0])
-    V[md] = np.asarray(model.mesh.mesh.projection(0.0))
-    full = V @ np.linalg.solve(K, V)
     Phi = np.asarray(model.basis)
     w = np.asarray(model.basis_omega)
-    return float(np.sum((V @ Phi) ** 2 / w**2) / full)
+    out = []
+    for V in _mesh_vectors(model, K.shape[0]):
+        full = V @ np.linalg.solve(K, V)
+        out.append(float(np.sum((V @ Phi) ** 2 / w**2) / full))
+    return min(out)

@@ -18,7 +18,8 @@ ground) and two methods,
 The class attribute `linear` (default False) says that `force` *is* its linearisation
 (``F_b = K x + C ẋ`` for every x): the gearbox then folds the bearing into its constant
 operators once and never evaluates `force` during a solve. Every other bearing is folded in
-with its linearisation at ``x = 0`` (which sets the Ritz basis and the start of the Newton
+with its linearisation at ``x = 0`` (or the constant linearisation its
+`fold_linearisation` gives; it sets the Ritz basis and the start of the Newton
 iteration), and the remainder ``F_b − K x − C ẋ`` is applied by the one loop over nonlinear
 elements that the right-hand side, the static equilibrium and the post-processing share
 (:func:`jaxgear.gearbox.nonlinear_force`).
@@ -72,6 +73,14 @@ class AbstractBearing(eqx.Module):
     @abc.abstractmethod
     def linearise(self, q0: Float[Array, " 6"]) -> tuple[Float[Array, "6 6"], Float[Array, "6 6"]]:
         """Tangent stiffness `∂F_b/∂q` (N/m, N·m/rad) and damping `∂F_b/∂q̇` at `q0`, `(6, 6)` each."""
+
+    def fold_linearisation(self) -> tuple[Float[Array, "6 6"], Float[Array, "6 6"]]:
+        """The constant `(K, C)` the gearbox folds into its linear operators (and the Ritz
+        basis): by default :meth:`linearise` at `x = 0`. A bearing whose stiffness at zero
+        load is (near) zero, e.g. one with clearance, folds a loaded linearisation instead
+        (`jaxgear.rolling`); the split `F_b = K x + C ẋ + (F_b − K x − C ẋ)` is exact for
+        any constant `(K, C)`."""
+        return self.linearise(jnp.zeros(6))
 
     @property
     def dofs(self) -> tuple[int, ...]:

@@ -28,6 +28,7 @@ from typing import Any, ClassVar, get_args, get_origin, get_type_hints
 from .substructure import NODE_KINDS
 
 __all__ = [
+    "BallBearing",
     "Bearing",
     "BearingSpec",
     "BoxCasing",
@@ -43,6 +44,8 @@ __all__ = [
     "Node",
     "Operating",
     "RigidCasing",
+    "RollerBearing",
+    "RollingBearingSpec",
     "Settings",
     "Shaft",
     "ShaftSegment",
@@ -84,7 +87,7 @@ def _si_unit(unit: str | None) -> str:
     si = {"mm": "m", "um": "m", "deg": "rad", "rpm": "rad/s", "kW": "W", "GPa": "Pa",
           "g": "m/s^2", "kg_m2": "kg m^2", "kg_m3": "kg/m^3", "N_per_m": "N/m",
           "Nm_per_rad": "N m/rad", "Ns_per_m": "N s/m", "Nms_per_rad": "N m s/rad",
-          "Nm": "N m"}
+          "Nm": "N m", "kN": "N"}
     return si.get(unit, unit or "")
 
 
@@ -255,13 +258,16 @@ class BearingSpec(ElementSpec):
     default_type: ClassVar[str | None] = "linear"
 
     name: str = _f(doc="label")
+    # in a gear train (jaxgear.train) the name of one of its shafts
     shaft: str = _f(doc="'driving' or 'driven'")
     shaft_node: str = _f(doc="journal node name on the shaft")
     casing_node: str = _f(doc="bore node name on the casing")
 
     def __post_init__(self):
-        if self.shaft not in ("driving", "driven"):
-            _err(self, "shaft", self.shaft, "expected 'driving' or 'driven'")
+        # which names are valid depends on the container (a Case's two shafts, or a gear
+        # train's named shafts): the container checks them
+        if not (isinstance(self.shaft, str) and self.shaft):
+            _err(self, "shaft", self.shaft, "expected a shaft name ('driving' or 'driven')")
 
     def element(self, *, shaft_dofs: tuple[int, ...], casing_dofs: tuple[int, ...] | None):
         """The run-time element of this bearing (a `jaxgear.bearing.AbstractBearing`).
@@ -499,6 +505,216 @@ class Bearing(BearingSpec):
 
 
 @dataclass(frozen=True)
+class RollingBearingSpec(BearingSpec):
+    """Abstract rolling-element bearing: per-element Hertz contact (docs/bearings.md).
+
+    Concrete types: :class:`BallBearing` (``"ball"``) and :class:`RollerBearing`
+    (``"roller"``). Give a catalogue `designation` (``"6205"``, ``"NU205"``; the catalogue
+    is `jaxgear.bearing_catalogue`), the geometry, or both: a field left at 0 takes the
+    catalogue value, a field given overrides it.
+    """
+
+    #: 'ball' or 'roller' (set by the concrete types)
+    kind: ClassVar[str] = ""
+
+    designation: str = _f(doc="catalogue designation ('' = give the geometry)", default="")
+    clearance: float = _f("um", "radial internal clearance (ISO 5753-1: the total radial "
+                          "play, twice the per-side clearance); negative = preload",
+                          default=0.0)
+    n_elements: int = _f(doc="number of rolling elements Z (0 = catalogue)", default=0)
+    element_diameter: float = _f("mm", "ball or roller diameter D_w (0 = catalogue)",
+                                 default=0.0)
+    pitch_diameter: float = _f("mm", "pitch diameter d_m (0 = catalogue)", default=0.0)
+    dynamic_load_rating: float = _f("kN", "basic dynamic load rating C (0 = catalogue)",
+                                    default=0.0)
+    static_load_rating: float = _f("kN", "basic static load rating C0 (0 = catalogue)",
+                                   default=0.0)
+    E: float = _f("GPa", "Young's modulus of rings and elements", default=208e9)
+    nu: float = _f(None, "Poisson's ratio of rings and elements", default=0.3)
+    smoothing: float = _f("um", "width of the smoothed contact loss", default=0.05e-6)
+    damping_time: float = _f("s", "contact damping = this x the contact's tangent stiffness",
+                             default=1e-5)
+    reference_load: float = _f("kN", "load of the folded linearisation (0 = 5 % of C)",
+                               default=0.0)
+    psi0: float = _f("deg", "angle of element 0 at t = 0 (from body +x towards +y)",
+                     default=0.0)
+    residual_stiffness: float = _f(None, "stiffness in parallel with the contacts, as a "
+                                   "fraction of the reference linearisation (holds the "
+                                   "journal in the clearance)", default=1e-4)
+
+    def __post_init__(self):
+        _coerce_floats(self)
+        BearingSpec.__post_init__(self)
+        g = self.resolved()
+        for n in ("element_diameter", "pitch_diameter", "dynamic_load_rating",
+                  "static_load_rating"):
+            v = g[n]
+            if not (math.isfinite(v) and v > 0):
+                extra = "" if self.designation else " (or give a catalogue designation)"
+                _err(self, n, getattr(self, n), f"must be a finite number > 0{extra}")
+        for n in ("element_diameter", "pitch_diameter", "dynamic_load_rating",
+                  "static_load_rating", "E", "smoothing", "damping_time", "reference_load",
+                  "residual_stiffness"):
+            v = getattr(self, n)
+            if not (isinstance(v, float) and math.isfinite(v) and v >= 0):
+                _err(self, n, v, "must be a finite number >= 0")
+        _positive(self, "E", "smoothing")
+        _finite(self, "clearance", "psi0")
+        if not (isinstance(self.nu, float) and 0.0 < self.nu < 0.5):
+            _err(self, "nu", self.nu, "Poisson's ratio must be in (0, 0.5)")
+        z = g["n_elements"]
+        if not (isinstance(z, int) and not isinstance(z, bool) and z >= 3):
+            _err(self, "n_elements", self.n_elements, "must be an integer >= 3")
+        D, dm = g["element_diameter"], g["pitch_diameter"]
+        if not D < 0.5 * dm:
+            _err(self, "element_diameter", D, "must be below half the {pitch_diameter}",
+                 pitch_diameter=(dm, "mm"))
+        if z * D >= math.pi * dm:
+            _err(self, "n_elements", z, f"{z} elements of D_w = {D * 1e3:.4g} mm do not fit the "
+                 f"pitch circle (Z D_w must be < pi d_m = {math.pi * dm * 1e3:.4g} mm)")
+        if abs(g["clearance"]) >= 0.5 * D:
+            _err(self, "clearance", self.clearance, "|clearance| must be far below the element "
+                 "diameter")
+
+    def resolved(self) -> dict[str, Any]:
+        """The geometry with the catalogue filled in (SI): every field, plus `C`, `C0`, `f0`."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        cat: dict[str, Any] = {}
+        if self.designation:
+            from .bearing_catalogue import lookup
+
+            try:
+                cat = lookup(self.designation)
+            except KeyError as e:
+                _err(self, "designation", self.designation, str(e.args[0]))
+            if cat["kind"] != self.kind:
+                _err(self, "designation", self.designation,
+                     f"is a {cat['kind']} bearing, not a {self.kind} bearing")
+        pairs = {"n_elements": "Z", "element_diameter": "Dw", "pitch_diameter": "dm",
+                 "dynamic_load_rating": "C", "static_load_rating": "C0", "length": "Lw"}
+        for n, k in pairs.items():
+            if n in out and not out[n] and k in cat:
+                out[n] = cat[k]
+        out["f0"] = cat.get("f0", 0.0)
+        out["C"], out["C0"] = out["dynamic_load_rating"], out["static_load_rating"]
+        return out
+
+    def _element_arrays(self, g: dict) -> dict:
+        raise NotImplementedError
+
+    def element(self, *, shaft_dofs, casing_dofs):
+        """A :class:`jaxgear.rolling.RollingBearing` (its folded linearisation at the
+        reference load, :func:`jaxgear.rolling.reference_linearisation`)."""
+        import jax.numpy as jnp
+        import numpy as np
+
+        from .rolling import RollingBearing, reference_linearisation
+
+        g = self.resolved()
+        a = lambda v: jnp.asarray(float(v))
+        kw = {"kind": self.kind, "n_elements": int(g["n_elements"]),
+              "pitch_diameter": a(g["pitch_diameter"]),
+              "element_diameter": a(g["element_diameter"]),
+              "clearance": a(0.5 * g["clearance"]), "E_eff": a(self.E / (1.0 - self.nu**2)),
+              "smoothing": a(self.smoothing), "damping_time": a(self.damping_time),
+              "cage_speed": a(0.0), "psi0": a(self.psi0), "C": a(g["C"]), "C0": a(g["C0"]),
+              "shaft_speed": a(0.0), "K_fold": jnp.zeros((6, 6)), "C_fold": jnp.zeros((6, 6)),
+              "K_n": a(0.0), "K_res": jnp.zeros(6)}
+        kw.update(self._element_arrays(g))
+        load = self.reference_load or 0.05 * g["C"]
+        ref = RollingBearing(name="reference", shaft_dofs=tuple(range(6)), casing_dofs=None,
+                             **kw).with_geometry()
+        K, C = reference_linearisation(ref, load)
+        K_res = self.residual_stiffness * np.diag(K)
+        kw.update(K_fold=jnp.asarray(K + np.diag(K_res)), C_fold=jnp.asarray(C), K_n=ref.K_n,
+                  K_res=jnp.asarray(K_res))
+        return RollingBearing(name=self.name, shaft_dofs=shaft_dofs, casing_dofs=casing_dofs,
+                              **kw)
+
+
+@dataclass(frozen=True)
+class BallBearing(RollingBearingSpec):
+    """A ball bearing (``type = "ball"``): deep-groove (contact angle 0) or angular-contact.
+
+    Load–deflection exponent 3/2, the contact constant from the raceway osculations and the
+    materials (Hertz point contact). Catalogue: the 62xx and 63xx deep-groove series.
+    """
+
+    type_name = "ball"
+    kind = "ball"
+
+    osculation_inner: float = _f(None, "inner groove radius / D_w", default=0.52)
+    osculation_outer: float = _f(None, "outer groove radius / D_w", default=0.53)
+    contact_angle: float = _f("deg", "mounted contact angle alpha_0 (0: deep-groove)",
+                              default=0.0)
+    f0: float = _f(None, "ISO 281 factor f0 (0 = catalogue, else 13)", default=0.0)
+
+    def __post_init__(self):
+        RollingBearingSpec.__post_init__(self)
+        for n in ("osculation_inner", "osculation_outer"):
+            v = getattr(self, n)
+            if not (isinstance(v, float) and 0.5 < v < 1.0):
+                _err(self, n, v, "groove osculation must be in (0.5, 1)")
+        if not (isinstance(self.contact_angle, float) and 0.0 <= self.contact_angle
+                < math.radians(60)):
+            _err(self, "contact_angle", self.contact_angle, "must be in [0, 60) deg")
+        _nonneg(self, "f0")
+
+    def resolved(self) -> dict[str, Any]:
+        out = RollingBearingSpec.resolved(self)
+        out["f0"] = self.f0 or out["f0"] or 13.0
+        return out
+
+    def _element_arrays(self, g):
+        import jax.numpy as jnp
+
+        return {"n_slices": 1, "flanged": False, "length": jnp.asarray(0.0),
+                    "contact_angle": jnp.asarray(self.contact_angle),
+                    "osculation_inner": jnp.asarray(self.osculation_inner),
+                    "osculation_outer": jnp.asarray(self.osculation_outer),
+                    "f0": jnp.asarray(float(g["f0"]))}
+
+
+@dataclass(frozen=True)
+class RollerBearing(RollingBearingSpec):
+    """A cylindrical roller bearing (``type = "roller"``): line contact, exponent 10/9.
+
+    Without flanges (NU, the default) it carries no axial load; `flanged = true` (NUP) adds
+    an axial roller-end/flange contact. Tilt is resisted through `n_slices` slices along
+    each roller. Catalogue: the NU 2xx series.
+    """
+
+    type_name = "roller"
+    kind = "roller"
+
+    length: float = _f("mm", "effective roller length L_we (0 = catalogue)", default=0.0)
+    flanged: bool = _f(doc="flanges on both rings (NUP: axial load); false = NU",
+                       default=False)
+    n_slices: int = _f(doc="slices along each roller (tilt)", default=5)
+
+    def __post_init__(self):
+        RollingBearingSpec.__post_init__(self)
+        g = self.resolved()
+        if not (math.isfinite(g["length"]) and g["length"] > 0):
+            _err(self, "length", self.length, "must be a finite number > 0 (or give a "
+                 "catalogue designation)")
+        if not isinstance(self.flanged, bool):
+            _err(self, "flanged", self.flanged, "must be true or false")
+        if not (isinstance(self.n_slices, int) and not isinstance(self.n_slices, bool)
+                and self.n_slices >= 1):
+            _err(self, "n_slices", self.n_slices, "must be an integer >= 1")
+
+    def _element_arrays(self, g):
+        import jax.numpy as jnp
+
+        z = jnp.asarray(0.0)
+        return {"n_slices": self.n_slices, "flanged": self.flanged,
+                    "length": jnp.asarray(float(g["length"])), "contact_angle": z,
+                    "osculation_inner": jnp.asarray(0.52), "osculation_outer": jnp.asarray(0.53),
+                    "f0": z}
+
+
+@dataclass(frozen=True)
 class BoxCasing(CasingSpec):
     """A parametric hollow box casing meshed with solid elements (``type = "box"``).
 
@@ -689,6 +905,9 @@ class Case:
         names = [b.name for b in self.bearings]
         if len(set(names)) != len(names):
             _err(self, "bearings", names, "bearing names must be unique")
+        for i, b in enumerate(self.bearings):
+            if b.shaft not in ("driving", "driven"):
+                _err(self, f"bearings[{i}].shaft", b.shaft, "expected 'driving' or 'driven'")
         for which in ("driving", "driven"):
             if not any(b.shaft == which for b in self.bearings):
                 _err(self, "bearings", names,

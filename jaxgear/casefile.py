@@ -70,6 +70,7 @@ UNITS: dict[str, float] = {
     "Ns_per_m": 1.0,
     "Nms_per_rad": 1.0,
     "Nm": 1.0,
+    "kN": 1e3,
     "s": 1.0,
     "Hz": 1.0,
     "g": _u.G0,

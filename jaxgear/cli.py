@@ -34,7 +34,7 @@ import time
 import warnings
 from collections.abc import Callable
 
-from . import _cli_study
+from . import _cli_mission, _cli_modes, _cli_study
 
 __all__ = [
     "EXIT_INPUT",
@@ -42,9 +42,11 @@ __all__ = [
     "SUBCOMMANDS",
     "CLIError",
     "Subcommand",
+    "build_model",
     "main",
     "parse_load_factor",
     "parse_overloads",
+    "prepare_case",
 ]
 
 EXIT_INPUT = 2
@@ -190,7 +192,8 @@ def _fix_negative_values(argv: list[str]) -> list[str]:
     out, i = [], 0
     while i < len(argv):
         a = argv[i]
-        if (a in ("--overloads", "--overload", "--load-factor") and i + 1 < len(argv)
+        if (a in ("--overloads", "--overload", "--load-factor", "--rpm", "--campbell")
+                and i + 1 < len(argv)
                 and argv[i + 1].startswith("-")):
             out.append(f"{a}={argv[i + 1]}")
             i += 2
@@ -212,12 +215,25 @@ def _load(spec: str):
     path = pathlib.Path(spec)
     if spec in cases.BUILTIN and not path.is_file():
         return cases.get(spec), f"built-in case {spec!r}", pathlib.Path.cwd()
+    if spec in cases.TRAINS and not path.is_file():  # a built-in gear train
+        return cases.TRAINS[spec](), f"built-in gear train {spec!r}", pathlib.Path.cwd()
     if not path.exists():
         raise CLIError(f"{spec}: no such case file, and not a built-in case "
                        f"(built-in cases: {', '.join(sorted(cases.BUILTIN))})")
     if path.is_dir():
         raise CLIError(f"{spec}: is a folder, expected a case file (.toml)")
+    import tomllib
+
+    from .train import load_train
+
+    try:  # a gear-train file (docs/gear-trains.md) has meshes; load_case reports bad TOML
+        with open(path, "rb") as fh:
+            is_train = "meshes" in tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError):
+        is_train = False
     try:
+        if is_train:
+            return load_train(path), str(path), path.absolute().parent
         return load_case(path), str(path), path.absolute().parent
     except CaseError as e:
         raise CLIError(str(e)) from None
@@ -340,6 +356,8 @@ def _table(rows: list[dict[str, float]], bearing_names: list[str]) -> str:
 
 
 def _mesh_m_n(case) -> float:
+    if hasattr(case, "meshes"):  # a gear train: its first (input) mesh
+        return float(case.meshes[0].pair.module_n)
     return float(case.gear_pair.module_n)
 
 
@@ -465,6 +483,17 @@ def _prepare(args, n_stages: int):
     return case, source, out, stages
 
 
+def prepare_case(args, n_stages: int):
+    """For a case-based subcommand: `(case, source label, output folder, progress stages)`
+    from `args.case` and the settings overrides (one-line :class:`CLIError` on bad input)."""
+    return _prepare(args, n_stages)
+
+
+def build_model(case, source: str, stages):
+    """Build `case` as the `run` command does (one-line :class:`CLIError` on a bad case)."""
+    return _build(case, source, stages)
+
+
 def _setup_jax() -> None:
     """Float64 and the persistent compilation cache, for the computing commands only.
 
@@ -554,7 +583,9 @@ def _cmd_run(args) -> int:
     rows = io.summary_rows(summarize(res), [n[0]])
     ds = io.response_to_xarray(res, case=case, overload_g=n[0])
     ds.attrs["load_factor_g"] = list(n)
-    figs = plot.run_figures(res, title=case.name, bearing_names=_bearing_names(case))
+    # the figures draw a pair's four bearings: none yet for a gear train (docs/gear-trains.md)
+    figs = ({} if hasattr(case, "meshes") else
+            plot.run_figures(res, title=case.name, bearing_names=_bearing_names(case)))
     stages.done()
     return _write_and_report(out, rows, ds, figs, stages, args, case)
 
@@ -571,8 +602,8 @@ def _write_and_report(out, rows, ds, figs, stages, args, case) -> int:
     stages.done()
     print(_table(rows, _bearing_names(case)))
     if not args.quiet:
-        print(f"results in {out}/ (summary.csv, results.nc, {', '.join(f + '.png' for f in figs)})",
-              file=sys.stderr)
+        files = ["summary.csv", "results.nc", *(f + ".png" for f in figs)]
+        print(f"results in {out}/ ({', '.join(files)})", file=sys.stderr)
     return 0
 
 
@@ -597,7 +628,8 @@ def _cmd_sweep(args) -> int:
     stages.start("summarising and drawing figures")
     rows = io.summary_rows(sw.summary, sw.overload_g)
     ds = sw.to_xarray(case=case)
-    figs = plot.sweep_figures(sw, title=case.name, bearing_names=_bearing_names(case))
+    figs = ({} if hasattr(case, "meshes") else
+            plot.sweep_figures(sw, title=case.name, bearing_names=_bearing_names(case)))
     stages.done()
     return _write_and_report(out, rows, ds, figs, stages, args, case)
 
@@ -655,6 +687,12 @@ SUBCOMMANDS: list[Subcommand] = [
     # the study sets its own precision (--float32) and imports JAX inside `run`
     Subcommand("study", _cli_study.HELP, _cli_study.DESCRIPTION, _cli_study.add_arguments,
                _cli_study.run, parents=("common",), computes=False),
+    Subcommand("mission", _cli_mission.HELP, _cli_mission.DESCRIPTION,
+               _cli_mission.add_arguments, _cli_mission.run, parents=("common",)),
+    Subcommand("modes", _cli_modes.MODES_HELP, _cli_modes.MODES_DESCRIPTION,
+               _cli_modes.modes_arguments, _cli_modes.run_modes),
+    Subcommand("speed-sweep", _cli_modes.SWEEP_HELP, _cli_modes.SWEEP_DESCRIPTION,
+               _cli_modes.sweep_arguments, _cli_modes.run_sweep),
 ]
 
 

@@ -110,6 +110,23 @@ class Gearbox(eqx.Module):
     - `settings`: default `simulate` settings (a `jaxgear.case.Settings`).
     - `case`: the :class:`jaxgear.Case` the model was built from (static; outputs carry its
       text). A `tree_at` on the model does not change it.
+
+    A gear train (:func:`jaxgear.train.build_train`, docs/gear-trains.md) fills the fields
+    below as well; a two-shaft case leaves them at their defaults. `mesh`, `mesh_dofs`,
+    `teeth`, `f_mesh`, `f_shaft1`, `f_shaft2` are then those of the train's first mesh, and
+    `substructures` holds every shaft (in the train's order), then the casing.
+
+    - `extra_meshes`, `extra_mesh_dofs`: the meshes after the first (None: none) and their
+      12 DOFs each.
+    - `mesh_names`: the name of every mesh, first one first (`()` for a two-shaft case).
+    - `mesh_frequencies`: the mesh frequency of every mesh at the built speed, Hz.
+    - `shaft_ratios`: spin of each shaft over the input speed (signed); None: the two shafts
+      of a pair, `(1, −z1/z2)`.
+    - `mesh_speed_ratios`: the spin of each mesh's gear a over the input speed (signed;
+      `()`: a two-shaft model); the meshes after the first take their speed from it.
+    - `load_dofs`, `load_ratios`, `load_powers`: the outputs with a given power: their θz
+      DOFs, their shafts' speed ratios and their powers, W; each takes the torque
+      `−P_k/(Ω ρ_k)` (the power output of the load coupling, `output_dof`, takes the rest).
     """
 
     substructures: tuple[ReducedSubstructure, ...]
@@ -134,6 +151,41 @@ class Gearbox(eqx.Module):
     settings: Any = eqx.field(static=True)
     name: str = eqx.field(static=True)
     case: Any = eqx.field(static=True, default=None)
+    # None rather than () for a two-shaft model: no empty-tuple node in the pytree
+    extra_meshes: tuple[GearMeshElement, ...] | None = None
+    extra_mesh_dofs: tuple[tuple[int, ...], ...] = eqx.field(static=True, default=())
+    mesh_names: tuple[str, ...] = eqx.field(static=True, default=())
+    mesh_frequencies: tuple[float, ...] = eqx.field(static=True, default=())
+    shaft_ratios: tuple[float, ...] | None = eqx.field(static=True, default=None)
+    load_dofs: tuple[int, ...] = eqx.field(static=True, default=())
+    load_ratios: tuple[float, ...] = eqx.field(static=True, default=())
+    load_powers: Float[Array, " k"] | None = None
+    mesh_speed_ratios: tuple[float, ...] = eqx.field(static=True, default=())
+
+    @property
+    def meshes(self) -> tuple[GearMeshElement, ...]:
+        """Every mesh element, the first (`mesh`) first. The other meshes' pinion speeds
+        follow :attr:`speed` (`speed × mesh_speed_ratios[k]`, the spin of each mesh's gear a),
+        so that `eqx.tree_at` on the speed reaches every mesh; their stored `omega1` leaves
+        are not read."""
+        if self.extra_meshes is None:
+            return (self.mesh,)
+        w = self.speed
+        extra = tuple(
+            eqx.tree_at(lambda e: e.mesh.omega1, el, w * r) if self.mesh_speed_ratios else el
+            for el, r in zip(self.extra_meshes, self.mesh_speed_ratios[1:] or
+                             (1.0,) * len(self.extra_meshes)))
+        return (self.mesh, *extra)
+
+    @property
+    def meshes_dofs(self) -> tuple[tuple[int, ...], ...]:
+        """The 12 global DOFs of each mesh of :attr:`meshes`."""
+        return (self.mesh_dofs, *self.extra_mesh_dofs)
+
+    @property
+    def n_shafts(self) -> int:
+        """Number of shaft substructures (2 for a gear pair)."""
+        return 2 if self.shaft_ratios is None else len(self.shaft_ratios)
 
     @property
     def n_dof(self) -> int:
@@ -149,9 +201,11 @@ class Gearbox(eqx.Module):
         return self.mesh.mesh.omega1
 
     @property
-    def spin(self) -> Float[Array, " 2"]:
-        """Spin speeds of the driving and driven shafts about +z, rad/s."""
+    def spin(self) -> Float[Array, " s"]:
+        """Spin speeds of the shafts about +z, rad/s (driving, driven; or a train's shafts)."""
         w = self.speed
+        if self.shaft_ratios is not None:
+            return jnp.stack([w * r for r in self.shaft_ratios])
         z1, z2 = self.teeth
         return jnp.stack([w, -w * z1 / z2])
 
@@ -173,7 +227,7 @@ class Gearbox(eqx.Module):
         """Linear stiffness: substructures + bearings (linearised at 0) + load coupling, N/m."""
         K = jax.scipy.linalg.block_diag(*[s.stiffness for s in self.substructures])
         for b in self.bearings:
-            K = _scatter_pair(K, b.linearise(jnp.zeros(6))[0], b.shaft_dofs, b.casing_dofs)
+            K = _scatter_pair(K, b.fold_linearisation()[0], b.shaft_dofs, b.casing_dofs)
         K = K.at[self.output_dof, self.output_dof].add(self.load_stiffness)
         return K
 
@@ -182,10 +236,10 @@ class Gearbox(eqx.Module):
         n = self.n_dof
         C = jnp.zeros((n, n))
         for b in self.bearings:
-            C = _scatter_pair(C, b.linearise(jnp.zeros(6))[1], b.shaft_dofs, b.casing_dofs)
+            C = _scatter_pair(C, b.fold_linearisation()[1], b.shaft_dofs, b.casing_dofs)
         C = C.at[self.output_dof, self.output_dof].add(self.load_damping)
         spin = self.spin
-        for i in range(2):
+        for i in range(self.n_shafts):
             s, o = self.substructures[i], self.offsets[i]
             C = C.at[o : o + s.n_dof, o : o + s.n_dof].add(spin[i] * s.G)
         return C
@@ -200,7 +254,11 @@ class Gearbox(eqx.Module):
         return jnp.concatenate([s.body_load for s in self.substructures], axis=0)
 
     def torque_vector(self) -> Float[Array, " n"]:
-        return jnp.zeros(self.n_dof).at[self.input_dof].set(self.input_torque)
+        T = jnp.zeros(self.n_dof).at[self.input_dof].set(self.input_torque)
+        for k, (d, r) in enumerate(zip(self.load_dofs, self.load_ratios)):
+            # an output of given power: the torque opposing its spin, T ω = −P
+            T = T.at[d].add(-self.load_powers[k] / (self.speed * r))
+        return T
 
     def translational_positions(self) -> tuple[np.ndarray, Float[Array, "k 3"]]:
         """Global indices of the node translational DOFs (k, 3) and node positions (k, 3)."""
@@ -217,7 +275,7 @@ class Gearbox(eqx.Module):
         Grot = jnp.zeros((self.n_dof, 3))
         spin = self.spin
         gyro = []
-        for i in range(2):
+        for i in range(self.n_shafts):
             s, o = self.substructures[i], self.offsets[i]
             # the rigid rotation of the whole shaft at Ω (node translations −p×Ω included, so
             # the condensed shape is a rigid rotation inside the elements too)
@@ -225,7 +283,7 @@ class Gearbox(eqx.Module):
             Grot = Grot.at[o : o + s.n_dof].add(-spin[i] * (s.G @ R))
             gyro.append((spin[i], s.G, R))
         return BaseLoads(L=self.body_load_matrix(), M=self.mass_matrix(), G=Grot, pos=pos,
-                         gyro=tuple(gyro), offsets=tuple(self.offsets[:2]),
+                         gyro=tuple(gyro), offsets=tuple(self.offsets[:self.n_shafts]),
                          idx=tuple(int(i) for i in idx.reshape(-1)), projected=False)
 
 
@@ -270,7 +328,7 @@ class BaseLoads(eqx.Module):
 
     **Fields:** `L` (r, 6); `M` (r, n) in full coordinates, or its node-translation columns
     (r, 3k) once projected; `G` (r, 3); `gyro` (full form only: per shaft its spin, `G_k` and
-    `R_rot`); `pos` (k, 3) node positions, m; static: `offsets` of the shafts, `idx` the global
+    `R_rot`; None once projected); `pos` (k, 3) node positions, m; static: `offsets` of the shafts, `idx` the global
     indices of the node translations, row-major (3k,), `projected`.
     """
 
@@ -278,7 +336,9 @@ class BaseLoads(eqx.Module):
     M: Float[Array, "r c"]
     G: Float[Array, "r 3"]
     pos: Float[Array, "k 3"]
-    gyro: tuple = ()
+    # None once projected (not an empty tuple: a pytree without `()` nodes can be an ODE's
+    # `args` under every diffrax adjoint; BacksolveAdjoint's tree_at fails on an empty tuple)
+    gyro: tuple | None = None
     offsets: tuple[int, ...] = eqx.field(static=True, default=())
     idx: tuple[int, ...] = eqx.field(static=True, default=())
     projected: bool = eqx.field(static=True, default=False)
@@ -421,7 +481,8 @@ class BearingCoupling(AbstractNonlinearElement):
 
 
 def nonlinear_elements(model: Gearbox, *, runtime: bool = False) -> tuple[AbstractNonlinearElement, ...]:
-    """The model's nonlinear elements: the mesh, then every bearing that is not `linear`.
+    """The model's nonlinear elements: the mesh (every mesh of a gear train, in order), then
+    every bearing that is not `linear`.
 
     **Arguments:**
 
@@ -429,14 +490,21 @@ def nonlinear_elements(model: Gearbox, *, runtime: bool = False) -> tuple[Abstra
     - `runtime`: use the run-time form of the mesh force (:class:`RuntimeMesh`, fitted here:
       call once per solve) instead of the reference `GearMesh.force`.
     """
-    force_model = model.mesh.runtime() if runtime else model.mesh
-    out: list[AbstractNonlinearElement] = [MeshCoupling(element=model.mesh, force_model=force_model,
-                                                         dofs=model.mesh_dofs)]
-    z = jnp.zeros(6)
-    for b in model.bearings:
-        if not b.linear:
-            K0, C0 = b.linearise(z)
+    from .rolling import RollingBearing, RollingBearingSet, model_bearings
+
+    out: list[AbstractNonlinearElement] = []
+    for el, dofs in zip(model.meshes, model.meshes_dofs):
+        force_model = el.runtime() if runtime else el
+        out.append(MeshCoupling(element=el, force_model=force_model, dofs=dofs))
+    # rolling bearings: speeds from model.speed; at run time all in one vectorised element
+    bearings = model_bearings(model)
+    fused = [b for b in bearings if runtime and isinstance(b, RollingBearing)]
+    for b in bearings:
+        if not b.linear and not (runtime and isinstance(b, RollingBearing)):
+            K0, C0 = b.fold_linearisation()
             out.append(BearingCoupling(bearing=b, K0=K0, C0=C0, dofs=b.dofs))
+    if fused:
+        out.append(RollingBearingSet.of(fused))
     return tuple(out)
 
 

@@ -31,6 +31,7 @@ import datetime
 import math
 import os
 import pathlib
+import re
 import shutil
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
@@ -138,6 +139,8 @@ _STATS = {
     "3fm_amp": "amplitude of the line at 3 f_m",
 }
 
+_BEARING_BASE = re.compile(r"bearing([1-9][0-9]*)(?:_(?:x|y|z|radial))?")
+
 _BEARING_COMPONENTS = {"x": "x load", "y": "y load", "z": "axial (z) load",
                        "radial": "radial load (resultant of x and y)"}
 
@@ -151,8 +154,23 @@ def _split_summary_name(name: str) -> tuple[str, str]:
     raise ValueError(f"unknown summary metric name {name!r}")
 
 
+def _per_mesh_metric(name: str) -> tuple[str, str] | None:
+    """(mesh name, mesh metric) of a gear train's per-mesh summary name
+    `mesh_<mesh>_<metric without mesh_>` (docs/gear-trains.md#outputs), else None."""
+    from .metrics import MESH_METRIC_NAMES
+
+    for n in MESH_METRIC_NAMES:
+        tail = "_" + n.removeprefix("mesh_")
+        if name.startswith("mesh_") and name.endswith(tail) and len(name) > 5 + len(tail):
+            return name[5: -len(tail)], n
+    return None
+
+
 def summary_units(name: str) -> str:
-    """The SI unit of the summary metric `name` (one of `jaxgear.SUMMARY_NAMES`)."""
+    """The SI unit of the summary metric `name` (one of `jaxgear.SUMMARY_NAMES`, or a gear
+    train's per-mesh name)."""
+    if (pm := _per_mesh_metric(name)) is not None:
+        return summary_units(pm[1])
     try:
         base, stat = _split_summary_name(name)
     except ValueError:
@@ -182,9 +200,11 @@ def summary_description(name: str, bearing_names: Sequence[str] | None = None) -
 
     **Returns:** e.g. "time mean of the radial load (resultant of x and y) of bearing 1 (B1)".
     """
+    if (pm := _per_mesh_metric(name)) is not None:
+        return f"{summary_description(pm[1])}, mesh {pm[0]}"
     base, stat = _split_summary_name(name)
-    if base.startswith("bearing") and base[7:8].isdigit():
-        i = int(base[7])
+    if (m := _BEARING_BASE.fullmatch(base)) is not None:
+        i = int(m.group(1))
         who = f"bearing {i}" + (f" ({bearing_names[i - 1]})" if bearing_names else "")
         if stat == "angle_deg":
             return (f"angle of the mean radial load of {who}, atan2(mean F_y, mean F_x), "
@@ -198,6 +218,8 @@ def summary_description(name: str, bearing_names: Sequence[str] | None = None) -
 
 def summary_label(name: str) -> str:
     """A short axis label for the summary metric `name`, e.g. "DTE, std about the mean"."""
+    if (pm := _per_mesh_metric(name)) is not None:
+        return f"{summary_label(pm[1])} ({pm[0]})"
     base, stat = _split_summary_name(name)
     short = {"center_distance_offset": "centre-distance offset Δa",
              "mesh_stiffness": "mesh stiffness k_m", "dte": "DTE δ", "backlash": "backlash b",
@@ -211,11 +233,11 @@ def summary_label(name: str) -> str:
     st = {"mean": "mean", "rms": "RMS", "std": "std about the mean", "p2p": "peak-to-peak",
           "fm_amp": "at f_m", "2fm_amp": "at 2 f_m", "3fm_amp": "at 3 f_m",
           "angle_deg": "angle"}[stat]
-    if base.startswith("bearing") and base[7:8].isdigit():
+    if (m := _BEARING_BASE.fullmatch(base)) is not None:
         if stat == "angle_deg":
-            return f"bearing {base[7]} mean radial load angle"
+            return f"bearing {m.group(1)} mean radial load angle"
         comp = base.split("_", 1)[1]
-        return f"bearing {base[7]} {comp} load, {st}"
+        return f"bearing {m.group(1)} {comp} load, {st}"
     return f"{short[base]}, {st}"
 
 
@@ -231,7 +253,9 @@ def _var(dims, data, units: str, name: str):
 
 
 def _result_codes(result) -> np.ndarray:
-    return np.asarray(getattr(result, "_value", result)).astype(np.int64)
+    import jax  # the item's integer code is its one pytree leaf (no private attribute)
+
+    return np.asarray(jax.tree_util.tree_leaves(result)[0]).astype(np.int64)
 
 
 def _result_message(code: int) -> str:
@@ -259,8 +283,13 @@ def _histories(res, batched: bool) -> dict[str, tuple[tuple[str, ...], np.ndarra
     out["bearing_load"] = (lead + ("time", "bearing", "component"), force, "N")
     out["bearing_load_angle"] = (lead + ("time", "bearing"), np.rad2deg(_np(comp["angle"])), "deg")
     out["bearing_moment"] = (lead + ("time", "bearing", "axis"), _np(loads)[..., 3:6], "N m")
+    names = tuple(getattr(res, "mesh_names", ()))
     for k in sorted(res.mesh):
-        out[f"mesh_{k}"] = (lead + ("time",), _np(res.mesh[k]), MESH_UNITS.get(k, ""))
+        if names:  # a gear train: every mesh along the `mesh` dimension, first mesh first
+            arr = np.stack([_np(m[k]) for m in (res.mesh, *(res.extra_meshes or ()))], axis=-1)
+            out[f"mesh_{k}"] = (lead + ("time", "mesh"), arr, MESH_UNITS.get(k, ""))
+        else:
+            out[f"mesh_{k}"] = (lead + ("time",), _np(res.mesh[k]), MESH_UNITS.get(k, ""))
     return out
 
 
@@ -268,7 +297,10 @@ def _case_attrs(case) -> dict[str, Any]:
     if case is None:
         return {}
     from .casefile import case_to_toml
+    from .train import Train, train_to_toml
 
+    if isinstance(case, Train):  # a gear train: its train file text
+        return {"case_name": case.name, "case_toml": train_to_toml(case)}
     return {"case_name": case.name, "case_toml": case_to_toml(case)}
 
 
@@ -329,7 +361,10 @@ def _dataset(res, summary: Mapping | None, overload_g, batched: bool, case, titl
         coords["frequency"] = ("frequency", freq, {"units": "Hz", "long_name": "frequency"})
         coords["bearing"] = ("bearing", np.array(bearing_names(case)), {
             "long_name": "bearing name (from the case)"})
-        coords["bearing_number"] = ("bearing", np.arange(1, 5), {
+        if getattr(res, "mesh_names", ()):
+            coords["mesh"] = ("mesh", np.array(res.mesh_names), {
+                "long_name": "mesh name (from the gear train); summary names mesh_<name>_*"})
+        coords["bearing_number"] = ("bearing", np.arange(1, len(bearing_names(case)) + 1), {
             "units": "1", "long_name": "bearing number i of the summary names bearing{i}_* "
             "(1, 2: driving shaft input / non-input end; 3, 4: driven shaft non-output / "
             "output end)"})
@@ -404,24 +439,26 @@ def sweep_to_xarray(sweep, *, case=None):
 
 def summary_rows(summary: Mapping, overload_g) -> list[dict[str, float]]:
     """Rows for :func:`write_summary_csv` from a summary dict (scalars or `(n,)` arrays)."""
-    from .metrics import SUMMARY_NAMES
+    from .metrics import mesh_names_of, n_bearings_of, summary_names
 
     og = np.atleast_1d(_np(overload_g))
-    missing = [n for n in SUMMARY_NAMES if n not in summary]
+    names = summary_names(max(n_bearings_of(summary), 1), mesh_names=mesh_names_of(summary))
+    missing = [n for n in names if n not in summary]
     if missing:
         raise ValueError(f"summary_rows: summary lacks the metrics {missing}")
-    cols = {n: np.atleast_1d(_np(summary[n])) for n in SUMMARY_NAMES}
+    cols = {n: np.atleast_1d(_np(summary[n])) for n in names}
     for n, v in cols.items():
         if v.shape != og.shape:
             raise ValueError(f"summary_rows: metric {n!r} has shape {v.shape}, overload_g {og.shape}")
-    return [{"overload_g": float(og[i]), **{n: float(cols[n][i]) for n in SUMMARY_NAMES}}
+    return [{"overload_g": float(og[i]), **{n: float(cols[n][i]) for n in names}}
             for i in range(og.shape[0])]
 
 
 def write_summary_csv(path: str | os.PathLike, rows: Iterable[Mapping[str, float]]) -> None:
     """Write `summary.csv`: a header row, a units row, then one row per case.
 
-    The header is `overload_g` then exactly `jaxgear.SUMMARY_NAMES`; the second row holds the
+    The header is `overload_g` then exactly `jaxgear.summary_names(n)` for the rows' n bearings
+    (`jaxgear.SUMMARY_NAMES` for four); the second row holds the
     unit of each column (`g`, then SI units from :func:`summary_units`). Values are written
     with full (round-trip) precision. Read it back with :func:`read_summary_csv`, or with
     pandas as `pd.read_csv(path, skiprows=[1])`.
@@ -429,10 +466,12 @@ def write_summary_csv(path: str | os.PathLike, rows: Iterable[Mapping[str, float
     A row with a missing or an unknown column, or a non-finite value, raises `ValueError`
     (nothing is written): a summary never holds NaN.
     """
-    from .metrics import SUMMARY_NAMES
+    from .metrics import mesh_names_of, n_bearings_of, summary_names
 
-    header = ("overload_g", *SUMMARY_NAMES)
     rows = list(rows)
+    names = summary_names(max(n_bearings_of(rows[0]) if rows else 4, 1),
+                          mesh_names=mesh_names_of(rows[0]) if rows else ())
+    header = ("overload_g", *names)
     for i, r in enumerate(rows):
         keys = set(r)
         if keys != set(header):
@@ -447,7 +486,7 @@ def write_summary_csv(path: str | os.PathLike, rows: Iterable[Mapping[str, float
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(header)
-        w.writerow(["g", *(summary_units(n) for n in SUMMARY_NAMES)])
+        w.writerow(["g", *(summary_units(n) for n in names)])
         for r in rows:
             w.writerow([repr(float(r[h])) for h in header])
 

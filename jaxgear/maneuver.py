@@ -36,6 +36,7 @@ __all__ = [
     "AbstractManeuver",
     "GeneralManeuver",
     "LevelFlight",
+    "PeriodicLoad",
     "RotatingBase",
 ]
 
@@ -56,6 +57,8 @@ class AbstractManeuver(eqx.Module):
 
     rotating: ClassVar[bool] = True
     steady: ClassVar[bool] = False
+    #: the maneuver adds a periodic external load (:class:`PeriodicLoad`)
+    forced: ClassVar[bool] = False
 
     @abc.abstractmethod
     def a_eff(self, t: Float[ArrayLike, ""]) -> Float[Array, " 3"]:
@@ -217,3 +220,77 @@ class GeneralManeuver(AbstractManeuver):
         import jax
 
         return jax.jvp(self.omega_fn, (jnp.asarray(t, dtype=float),), (jnp.ones((), dtype=float),))[1]
+
+
+class PeriodicLoad(AbstractManeuver):
+    r"""A maneuver plus a periodic external load on one node (docs/steady-state.md#periodic-external-loads).
+
+    The load on the 6 DOFs of the model node `node` (`"power_input"` or `"power_output"`) is
+
+    $$F(t) = A \cos(k\,|Ω_1|\,t + φ),$$
+
+    with `A = amplitude` (6-vector: Fx, Fy, Fz in N, Mx, My, Mz in N·m, body frame), `k = order`
+    the engine order (per revolution of the driving shaft, `|Ω_1|` its speed at solve time)
+    and `φ = phase`. The default is an input torque ripple, `amplitude = (0, 0, 0, 0, 0, T_a)`
+    at `"power_input"`. Its mean is zero, so the static equilibrium is that of `base`. The base
+    motion (`a_eff`, `omega`, `omega_dot`) is that of `base`.
+
+    **Arguments:**
+
+    - `base`: the underlying maneuver (e.g. `LevelFlight()`).
+    - `amplitude`: a scalar torque about +z, N·m (an input torque ripple), or a 6-vector.
+    - `order`: engine order k (> 0), cycles per revolution of the driving shaft.
+    - `phase`: φ, rad.
+    - `node`: the node the load acts on (static): `"power_input"` or `"power_output"`.
+    """
+
+    base: AbstractManeuver
+    amplitude: Float[Array, " 6"]
+    order: Float[Array, ""]
+    phase: Float[Array, ""]
+    node: str = eqx.field(static=True)
+    forced: ClassVar[bool] = True
+
+    def __init__(self, base: AbstractManeuver, amplitude: Float[ArrayLike, "*six"], order: float,
+                 *, phase: Float[ArrayLike, ""] = 0.0, node: str = "power_input"):
+        if not isinstance(base, AbstractManeuver) or isinstance(base, PeriodicLoad):
+            raise ValueError("PeriodicLoad: base must be a maneuver (LevelFlight, RotatingBase, "
+                             "...), not another PeriodicLoad")
+        a = jnp.asarray(amplitude, dtype=float)
+        if a.ndim == 0:
+            a = jnp.zeros(6).at[5].set(a)
+        if a.shape != (6,):
+            raise ValueError(f"PeriodicLoad: amplitude has shape {a.shape}; expected a scalar "
+                             "torque about +z (N*m) or a 6-vector (N, N*m)")
+        if node not in ("power_input", "power_output"):
+            raise ValueError(f"PeriodicLoad: node={node!r}; expected 'power_input' or "
+                             "'power_output'")
+        o = jnp.asarray(order, dtype=float)
+        if not isinstance(o, jax.core.Tracer) and not (np.isfinite(float(o)) and float(o) > 0):
+            raise ValueError(f"PeriodicLoad: order={float(o)!r} must be finite and > 0")
+        if not isinstance(a, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(a))):
+            raise ValueError(f"PeriodicLoad: amplitude={np.asarray(a).tolist()} must be finite")
+        self.base, self.amplitude, self.order = base, a, o
+        self.phase = jnp.asarray(phase, dtype=float)
+        self.node = node
+
+    @property
+    def rotating(self) -> bool:  # type: ignore[override]
+        return self.base.rotating
+
+    @property
+    def steady(self) -> bool:  # type: ignore[override]
+        return self.base.steady
+
+    def a_eff(self, t):
+        return self.base.a_eff(t)
+
+    def omega(self, t):
+        return self.base.omega(t)
+
+    def omega_dot(self, t):
+        return self.base.omega_dot(t)
+
+    def external_load(self, t: Float[ArrayLike, ""], speed: Float[ArrayLike, ""]) -> Float[Array, " 6"]:
+        """The load on the node's 6 DOFs at time `t` (s) for driving-shaft speed `speed` (rad/s)."""
+        return self.amplitude * jnp.cos(self.order * jnp.abs(speed) * t + self.phase)

@@ -14,6 +14,7 @@ appears as a line of height A.
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from typing import NamedTuple
 
@@ -36,12 +37,14 @@ __all__ = [
     "check_sample_rate",
     "label_frequency",
     "mean",
+    "n_bearings_of",
     "peak_to_peak",
     "rms",
     "sample_rate_of",
     "spectral_peaks",
     "std",
     "summarize",
+    "summary_names",
 ]
 
 
@@ -293,16 +296,61 @@ def _stats(name: str) -> list[str]:
     return [f"{name}_mean", f"{name}_rms", f"{name}_std"]
 
 
-#: The summary metric names, in the column order of summary.csv (definitions and units:
-#: docs/outputs.md). `*_mean`: time mean over the window; `*_rms`: plain root mean square
-#: $\sqrt{\overline{x^2}}$; `*_std`: standard deviation about the mean, so that
-#: $\mathrm{rms}^2 = \mathrm{mean}^2 + \mathrm{std}^2$; `*_p2p`: max − min; `*_fm_amp` etc.:
-#: amplitude of the line at f_m, 2 f_m, 3 f_m.
-SUMMARY_NAMES: tuple[str, ...] = tuple(
-    [f"bearing{i}_{c}_mean" for i in range(1, 5) for c in ("x", "y", "z", "radial")]
-    + [f"bearing{i}_angle_deg" for i in range(1, 5)]
-    + [f"bearing{i}_radial_p2p" for i in range(1, 5)]
-    + _stats("center_distance_offset")
+def summary_names(n_bearings: int = 4, *, mesh_names: tuple[str, ...] = ()) -> tuple[str, ...]:
+    r"""The summary metric names of a model with `n_bearings` bearings, in summary.csv order.
+
+    Per-bearing metrics come first, for bearings 1 … `n_bearings` in the model's (the case's)
+    bearing order: `bearing{i}_{x,y,z,radial}_mean` for every bearing, then every
+    `bearing{i}_angle_deg`, then every `bearing{i}_radial_p2p`; then the mesh, displacement
+    and casing metrics, which do not depend on the bearings. Definitions and units:
+    docs/outputs.md. `summary_names(4)` is :data:`SUMMARY_NAMES`.
+
+    **Arguments:**
+
+    - `n_bearings`: number of bearings, ≥ 1.
+    - `mesh_names`: the meshes of a gear train (docs/gear-trains.md): after the names above,
+      every mesh metric once per mesh, `mesh_<name>_<metric>` with the metric's leading
+      `mesh_` dropped (`mesh_stage1_dte_rms`, `mesh_stage1_force_normal_mean`); the names
+      above stay those of the first mesh.
+
+    **Returns:** the names, a tuple of str.
+    """
+    if isinstance(n_bearings, bool) or not isinstance(n_bearings, int | np.integer) \
+            or n_bearings < 1:
+        raise ValueError(f"summary_names: n_bearings={n_bearings!r} must be an integer >= 1")
+    b = range(1, int(n_bearings) + 1)
+    return tuple(
+        [f"bearing{i}_{c}_mean" for i in b for c in ("x", "y", "z", "radial")]
+        + [f"bearing{i}_angle_deg" for i in b]
+        + [f"bearing{i}_radial_p2p" for i in b]
+        + list(_OTHER_NAMES)
+        + [_per_mesh(m, n) for m in mesh_names for n in MESH_METRIC_NAMES]
+    )
+
+
+def n_bearings_of(names) -> int:
+    """The number of bearings of a summary (a dict or a sequence of summary metric names).
+
+    **Returns:** the largest `i` of the `bearing{i}_x_mean` names present, 0 if none.
+    """
+    found = [int(m.group(1)) for n in names if (m := _BEARING_X_MEAN.fullmatch(str(n)))]
+    return max(found, default=0)
+
+
+_BEARING_X_MEAN = re.compile(r"bearing([1-9][0-9]*)_x_mean")
+
+
+def mesh_names_of(names) -> tuple[str, ...]:
+    """The mesh names of a gear train's summary (a dict or a sequence of summary metric
+    names): the `<name>` of every `mesh_<name>_dte_rms`, in order; `()` for a two-shaft one."""
+    return tuple(m.group(1) for n in names if (m := _MESH_DTE_RMS.fullmatch(str(n))))
+
+
+_MESH_DTE_RMS = re.compile(r"mesh_(.+)_dte_rms")
+
+#: the names that do not depend on the bearings, in order (after the per-bearing ones)
+_OTHER_NAMES: tuple[str, ...] = tuple(
+    _stats("center_distance_offset")
     + [
         "mesh_stiffness_mean",
         "mesh_stiffness_fm_amp",
@@ -324,6 +372,14 @@ SUMMARY_NAMES: tuple[str, ...] = tuple(
     + _stats("casing_accel_x")
 )
 
+#: The summary metric names of a four-bearing model (both built-in cases), in the column
+#: order of summary.csv (definitions and units: docs/outputs.md); :func:`summary_names` gives
+#: them for any number of bearings. `*_mean`: time mean over the window; `*_rms`: plain root
+#: mean square $\sqrt{\overline{x^2}}$; `*_std`: standard deviation about the mean, so that
+#: $\mathrm{rms}^2 = \mathrm{mean}^2 + \mathrm{std}^2$; `*_p2p`: max − min; `*_fm_amp` etc.:
+#: amplitude of the line at f_m, 2 f_m, 3 f_m.
+SUMMARY_NAMES: tuple[str, ...] = summary_names(4)
+
 #: names whose meaning changed or that were renamed when `*_rms` became the plain RMS
 #: everywhere: old name (RMS about the mean) -> new name
 RENAMED: dict[str, str] = {
@@ -336,44 +392,32 @@ RENAMED: dict[str, str] = {
 }
 
 
-def summarize(res) -> dict[str, Float[Array, ""]]:
-    r"""The summary metrics (`SUMMARY_NAMES`, SI units) of one response, as JAX scalars.
+#: the mesh metrics among the summary names (per mesh of a gear train: `mesh_<name>_...`)
+MESH_METRIC_NAMES: tuple[str, ...] = (
+    tuple(_stats("center_distance_offset"))
+    + ("mesh_stiffness_mean", "mesh_stiffness_fm_amp", "mesh_stiffness_2fm_amp",
+       "mesh_stiffness_3fm_amp")
+    + tuple(_stats("dte")) + ("dte_fm_amp", "backlash_mean")
+    + tuple(n for c in ("normal", "tangential", "radial", "axial")
+            for n in _stats(f"mesh_force_{c}"))
+    + ("mesh_force_radial_p2p", "mesh_force_axial_p2p")
+    + tuple(_stats("contact_stress")) + ("contact_stress_fm_amp",)
+)
 
-    Conventions, the same for every quantity: `*_mean` is the time mean over the window,
-    `*_rms` the plain RMS $\sqrt{\overline{x^2}}$, `*_std` the standard deviation about the mean
-    ($\mathrm{rms}^2 = \mathrm{mean}^2 + \mathrm{std}^2$), `*_p2p` max − min, `*_fm_amp` the
-    amplitude of the line at f_m (by projection, leakage-free over the whole-period window).
-    `bearing{i}_angle_deg` is the angle of the mean radial load vector (atan2 of the mean y and
-    x components, degrees). `dte` is the relative displacement of the two flanks along the
-    flank normal; in drive-flank contact it is $e + b + \Delta_m$, so its mean includes the
-    backlash half gap $b$ (docs/outputs.md). `casing_accel_x_*` is the x acceleration of the
-    casing measurement node relative to the body frame (m/s²).
 
-    **Arguments:**
+def _per_mesh(mesh: str, name: str) -> str:
+    """The per-mesh name of mesh metric `name`: `mesh_<mesh>_dte_rms`, `mesh_<mesh>_force_normal_mean`."""
+    return f"mesh_{mesh}_{name.removeprefix('mesh_')}"
 
-    - `res`: a :class:`jaxgear.Response` (not batched; vmap for batches).
 
-    **Returns:** dict name -> scalar, SI units (angles in degrees).
-    """
-    out: dict[str, Array] = {}
-    ts = res.ts
-    f_m = res.f_mesh
+def _mesh_metrics(out: dict, m: dict, ts, f_m) -> None:
+    """The mesh metrics (:data:`MESH_METRIC_NAMES`) of the mesh outputs `m` into `out`."""
 
     def stats(name, x):
         out[f"{name}_mean"] = mean(x)
         out[f"{name}_rms"] = rms(x)
         out[f"{name}_std"] = std(x)
 
-    for i in range(1, 5):
-        c = bearing_load_components(res.bearing_loads[:, i - 1, :])
-        mx, my = jnp.mean(c["x"]), jnp.mean(c["y"])
-        out[f"bearing{i}_x_mean"] = mx
-        out[f"bearing{i}_y_mean"] = my
-        out[f"bearing{i}_z_mean"] = jnp.mean(c["z"])
-        out[f"bearing{i}_radial_mean"] = jnp.mean(c["radial"])
-        out[f"bearing{i}_angle_deg"] = jnp.rad2deg(jnp.arctan2(my, mx))
-        out[f"bearing{i}_radial_p2p"] = peak_to_peak(c["radial"])
-    m = res.mesh
     stats("center_distance_offset", m["center_distance_offset"])
     k = m["stiffness"]
     out["mesh_stiffness_mean"] = mean(k)
@@ -390,9 +434,71 @@ def summarize(res) -> dict[str, Float[Array, ""]]:
     sh = m["contact_stress"]
     stats("contact_stress", sh)
     out["contact_stress_fm_amp"] = amplitude_at(sh, ts, f_m)
+
+
+def summarize(res, model=None) -> dict[str, Float[Array, ""]]:
+    r"""The summary metrics (:func:`summary_names`, SI units) of one response, as JAX scalars.
+
+    Conventions, the same for every quantity: `*_mean` is the time mean over the window,
+    `*_rms` the plain RMS $\sqrt{\overline{x^2}}$, `*_std` the standard deviation about the mean
+    ($\mathrm{rms}^2 = \mathrm{mean}^2 + \mathrm{std}^2$), `*_p2p` max − min, `*_fm_amp` the
+    amplitude of the line at f_m (by projection, leakage-free over the whole-period window).
+    There is one set of `bearing{i}_*` metrics per bearing, i = 1 … n in the model's bearing
+    order (`summary_names(n)`; :data:`SUMMARY_NAMES` for the four-bearing built-in cases).
+    `bearing{i}_angle_deg` is the angle of the mean radial load vector (atan2 of the mean y and
+    x components, degrees). `dte` is the relative displacement of the two flanks along the
+    flank normal; in drive-flank contact it is $e + b + \Delta_m$, so its mean includes the
+    backlash half gap $b$ (docs/outputs.md). `casing_accel_x_*` is the x acceleration of the
+    casing measurement node relative to the body frame (m/s²).
+
+    **Arguments:**
+
+    - `res`: a :class:`jaxgear.Response` (not batched; vmap for batches).
+    - `model`: the :class:`jaxgear.Gearbox` of `res` (optional): with it, the life metrics of
+      its rolling-element bearings follow the summary names (`bearing{i}_L10h`,
+      `bearing{i}_L10r`, `bearing{i}_contact_stress_max`; `jaxgear.life_metrics`,
+      docs/bearings.md#life). Linear bearings have none.
+
+    **Returns:** dict name -> scalar in the order of `summary_names(n)` (then the life
+    metrics), SI units (angles in degrees, lives in hours).
+    """
+    out: dict[str, Array] = {}
+    n_b = res.bearing_loads.shape[-2]
+    ts = res.ts
+    f_m = res.f_mesh
+
+    def stats(name, x):
+        out[f"{name}_mean"] = mean(x)
+        out[f"{name}_rms"] = rms(x)
+        out[f"{name}_std"] = std(x)
+
+    for i in range(1, n_b + 1):
+        c = bearing_load_components(res.bearing_loads[:, i - 1, :])
+        mx, my = jnp.mean(c["x"]), jnp.mean(c["y"])
+        out[f"bearing{i}_x_mean"] = mx
+        out[f"bearing{i}_y_mean"] = my
+        out[f"bearing{i}_z_mean"] = jnp.mean(c["z"])
+        out[f"bearing{i}_radial_mean"] = jnp.mean(c["radial"])
+        out[f"bearing{i}_angle_deg"] = jnp.rad2deg(jnp.arctan2(my, mx))
+        out[f"bearing{i}_radial_p2p"] = peak_to_peak(c["radial"])
+    _mesh_metrics(out, res.mesh, ts, f_m)
     out["input_disp_x_mean"] = mean(res.input_disp[:, 0])
     out["input_disp_x_p2p"] = peak_to_peak(res.input_disp[:, 0])
     out["output_disp_x_mean"] = mean(res.output_disp[:, 0])
     out["output_disp_x_p2p"] = peak_to_peak(res.output_disp[:, 0])
     stats("casing_accel_x", res.accel_measurement[:, 0])
-    return {n: out[n] for n in SUMMARY_NAMES}
+    # a gear train: the same mesh metrics once per mesh, named by mesh (the unprefixed names
+    # above stay those of its first mesh)
+    names = tuple(getattr(res, "mesh_names", ()))
+    if names:
+        meshes = (res.mesh, *(res.extra_meshes or ()))
+        for name, mk, fk in zip(names, meshes, res.mesh_frequencies):
+            one: dict[str, Array] = {}
+            _mesh_metrics(one, mk, ts, fk)
+            out.update({_per_mesh(name, n): v for n, v in one.items()})
+    summary = {n: out[n] for n in summary_names(n_b, mesh_names=names)}
+    if model is not None:
+        from .life import life_metrics
+
+        summary.update(life_metrics(model, res))
+    return summary

@@ -16,6 +16,15 @@ A *parameter* is a named scalar of the model or the maneuver; `wrt` lists them b
 | `mesh.te_amplitude`                    | first TE harmonic $A_1$, m (all harmonics scaled with it) | `mesh.mesh.error.amplitudes` |
 | `mesh.te_amplitude{k}`                 | TE harmonic $A_k$ alone, m                  | `amplitudes[k-1]`              |
 | `input_torque`, `load_stiffness`, `modal_damping_ratio` | N·m, N·m/rad, -            | `Gearbox` fields               |
+| `{shaft}.segment{j}.length`, `.d_outer`, `.d_inner` | segment j (1-based) length / diameters, m | shafts rebuilt (below) |
+| `bearing{i}.z`, `{shaft}.gear.z`, `{shaft}.{node}.z` | axial positions from the shaft start, m | shafts rebuilt (below) |
+
+**Geometry parameters** (docs/shafts.md#differentiable-geometry) are not stored in the model:
+setting them rebuilds both shafts, the mesh and load-coupling damping and the Ritz basis in JAX
+(:func:`jaxgear.geometry.with_geometry`), once for all the geometry parameters of a call, after
+the other parameters are set. Their value is the case's (`model.case`). A `wrt` entry can also
+be a selector in the `eqx.tree_at` style, `lambda g: g.driven.segments[1].d_outer`
+(:func:`jaxgear.geometry.selector_name`).
 
 `{shaft}` is `driving`, `driven` or `casing` (substructures 0, 1, 2); bearings are numbered
 1..4 as in docs/api/index.md. A parameter that covers several entries of an array (radial = x and y,
@@ -40,8 +49,9 @@ default solver (`jaxgear.solve.UnrolledTsit5`) and the run-time mesh force
 3.75× the forward solve (benchmarks/README.md; 7.0× before those two changes; with the mesh
 force in run-time form, diffrax's default `checkpoints=None`, which recomputes O(log N) times,
 measured 4.8× and `diffrax.Tsit5`, whose loop over stages is itself checkpointed, 6.6×).
-`BacksolveAdjoint` cannot be used: `jaxgear.solve` closes the vector field over the model
-instead of passing it as `args`. Forward mode (`diffrax.ForwardMode`) costs ~2.5× the forward
+`diffrax.BacksolveAdjoint` also works (the reduced system is passed to diffrax as `args`): the
+continuous adjoint, in memory independent of the step count, equal to the default's gradient to
+the integration error (2e-3 for a DTE-fluctuation gradient at rtol 1e-5). Forward mode (`diffrax.ForwardMode`) costs ~2.5× the forward
 solve per tangent and grows about linearly with the number of tangents (the tangents of the
 dense reduced matrices are carried through every step), so `mode="auto"` picks it only when
 there are fewer parameters than metrics. `benchmarks/gradient.py` re-measures these.
@@ -49,6 +59,7 @@ there are fewer parameters than metrics. `benchmarks/gradient.py` re-measures th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from collections.abc import Callable, Sequence
@@ -60,9 +71,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from . import geometry as _geo
 from .gearbox import Gearbox
 from .maneuver import AbstractManeuver, LevelFlight
-from .metrics import SUMMARY_NAMES, summarize
+from .metrics import summarize, summary_names
 from .solve import simulate
 from .units import G0
 
@@ -100,6 +112,7 @@ class _Param(eqx.Module):
     name: str = eqx.field(static=True)
     get: Callable = eqx.field(static=True)
     set: Callable = eqx.field(static=True)
+    geo: tuple | None = eqx.field(static=True, default=None)  # GeometryKey of a geometry parameter
 
 
 def _shift(arr, idx, p):
@@ -123,7 +136,15 @@ def _zeta_factor(model) -> Float[Array, ""]:
     return jax.lax.stop_gradient(2.0 * jnp.sqrt(k_mean * m_e))
 
 
-def _parse(name: str, model, maneuver) -> _Param:
+def _has_diagonal(bearing, field: str) -> bool:
+    """Whether `bearing` has a 6-vector field `field` (`k`, `c`: LinearBearing's diagonals)."""
+    names = {f.name for f in dataclasses.fields(bearing)}
+    return field in names and jnp.shape(getattr(bearing, field)) == (6,)
+
+
+def _parse(name: str | Callable, model, maneuver) -> _Param:
+    if callable(name) and not isinstance(name, str):
+        name = _geo.selector_name(model, name)
     if not isinstance(name, str):
         raise ValueError(
             f"sensitivity parameter {name!r} must be a string such as 'bearing1.k_radial' "
@@ -136,6 +157,10 @@ def _parse(name: str, model, maneuver) -> _Param:
             raise ValueError(f"sensitivity parameter {name!r}: bearing number {i} must be in "
                              f"1..{len(model.bearings)}")
         field, idx = m.group(2), _BEARING_GROUPS[m.group(3)]
+        b = model.bearings[i - 1]
+        if not _has_diagonal(b, field):
+            raise ValueError(f"sensitivity parameter {name!r}: bearing {i} ({b.name!r}, "
+                             f"{type(b).__name__}) has no diagonal {field!r} of 6 entries")
         if field == "c" and m.group(3) == "torsion":
             raise ValueError(f"sensitivity parameter {name!r}: bearings have no torsional "
                              "damping (θz is free); use k_torsion or another damping")
@@ -226,6 +251,12 @@ def _parse(name: str, model, maneuver) -> _Param:
 
         return _Param(name, lambda mo, ma: where_s(mo),
                       lambda mo, ma, p: (eqx.tree_at(where_s, mo, jnp.asarray(p)), ma))
+    if _geo.is_geometry_name(name):
+        key = _geo.geometry_keys(model, name)
+        if not isinstance(model.basis, jax.core.Tracer):
+            _geo.basis_selection(model)  # cached for the traced calls that follow
+        return _Param(name, lambda mo, ma, key=key: jnp.asarray(_geo.nominal_value(mo, key)),
+                      lambda mo, ma, p, key=key: (_geo.with_geometry(mo, {key: p}), ma), geo=key)
     raise ValueError(
         f"unknown sensitivity parameter {name!r}; expected e.g. 'bearing1.k_radial', "
         "'bearing3.c_tilt', 'driving.disk_mass', 'driven.density_scale', 'overload', "
@@ -236,9 +267,9 @@ def _parse(name: str, model, maneuver) -> _Param:
 def parameter_names(model: Gearbox, maneuver: AbstractManeuver | None = None) -> tuple[str, ...]:
     """Every parameter name `wrt` accepts for `model` (and `maneuver`), in a fixed order."""
     names = []
-    for i in range(1, len(model.bearings) + 1):
+    for i, b in enumerate(model.bearings, start=1):
         names += [f"bearing{i}.{f}_{g}" for f in "kc" for g in _BEARING_GROUPS
-                  if not (f == "c" and g == "torsion")]
+                  if not (f == "c" and g == "torsion") and _has_diagonal(b, f)]
     for shaft, s in _SHAFTS.items():
         if s >= len(model.substructures):  # rigid ground: no casing substructure
             continue
@@ -253,10 +284,12 @@ def parameter_names(model: Gearbox, maneuver: AbstractManeuver | None = None) ->
     n_h = model.mesh.mesh.error.amplitudes.shape[0]
     names += ["mesh.te_amplitude"] * (n_h > 0) + [f"mesh.te_amplitude{k}" for k in range(1, n_h + 1)]
     names += list(_MODEL_SCALARS)
+    if model.case is not None:
+        names += list(_geo.geometry_names(model))
     return tuple(names)
 
 
-def resolve_parameters(wrt: str | Sequence[str], model: Gearbox,
+def resolve_parameters(wrt: str | Sequence[str | Callable], model: Gearbox,
                        maneuver: AbstractManeuver) -> tuple[_Param, ...]:
     """The parameters named by `wrt` (one name or several), each with its get/set functions.
 
@@ -265,12 +298,32 @@ def resolve_parameters(wrt: str | Sequence[str], model: Gearbox,
     wrt = (wrt,) if isinstance(wrt, str) else tuple(wrt)
     if not wrt:
         raise ValueError("sensitivities: wrt=() must name at least one parameter")
-    if len(set(wrt)) != len(wrt):
-        raise ValueError(f"sensitivities: wrt={list(wrt)} names a parameter twice")
-    return tuple(_parse(n, model, maneuver) for n in wrt)
+    params = tuple(_parse(n, model, maneuver) for n in wrt)
+    names = [p.name for p in params]
+    if len(set(names)) != len(names):
+        raise ValueError(f"sensitivities: wrt={names} names a parameter twice")
+    keys = [p.geo for p in params if p.geo is not None]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"sensitivities: wrt={names} names one axial position twice (a node "
+                         "and the disk at its position, or a bearing and its node, move together)")
+    return params
 
 
-def get_parameters(model: Gearbox, maneuver: AbstractManeuver, wrt: Sequence[str]) -> dict[str, Array]:
+def _apply(params, model, maneuver, values: dict):
+    """Set the named parameters: the stored ones first, then every geometry parameter in one
+    rebuild of the shafts (module docstring)."""
+    geo = {}
+    for p in params:
+        if p.geo is None:
+            model, maneuver = p.set(model, maneuver, values[p.name])
+        else:
+            geo[p.geo] = jnp.asarray(values[p.name], dtype=float)
+    if geo:
+        model = _geo.with_geometry(model, geo)
+    return model, maneuver
+
+
+def get_parameters(model: Gearbox, maneuver: AbstractManeuver, wrt: Sequence[str | Callable]) -> dict[str, Array]:
     """Current values of the parameters `wrt` (SI, see the table above), as a dict of scalars."""
     return {p.name: jnp.asarray(p.get(model, maneuver)) for p in resolve_parameters(wrt, model, maneuver)}
 
@@ -281,24 +334,31 @@ def set_parameters(model: Gearbox, maneuver: AbstractManeuver,
 
     Pure and differentiable in `values` (`eqx.tree_at`); parameters not named keep their value.
     """
-    for p in resolve_parameters(tuple(values), model, maneuver):
-        model, maneuver = p.set(model, maneuver, jnp.asarray(values[p.name], dtype=float))
-    return model, maneuver
+    params = resolve_parameters(tuple(values), model, maneuver)
+    vals = {p.name: jnp.asarray(v, dtype=float) for p, v in zip(params, values.values())}
+    geo = {p.geo: vals[p.name] for p in params if p.geo is not None}
+    if geo and not any(isinstance(v, jax.core.Tracer) for v in geo.values()):
+        bad = _geo.problems(model, geo)
+        if bad:
+            raise ValueError(f"set_parameters: impossible geometry: {bad[0]}")
+    return _apply(params, model, maneuver, vals)
 
 
-def _check_metrics(metrics) -> tuple[str, ...]:
+def _check_metrics(metrics, model) -> tuple[str, ...]:
     metrics = (metrics,) if isinstance(metrics, str) else tuple(metrics)
     if not metrics:
         raise ValueError("sensitivities: metrics=() must name at least one summary metric")
+    known = summary_names(len(model.bearings))
     for k in metrics:
-        if k not in SUMMARY_NAMES:
+        if k not in known:
             raise ValueError(f"sensitivities: unknown metric {k!r}; expected one of "
-                             "jaxgear.SUMMARY_NAMES (e.g. 'bearing1_radial_mean', 'dte_std')")
+                             "jaxgear.summary_names(n_bearings) (e.g. 'bearing1_radial_mean', "
+                             "'dte_std')")
     return metrics
 
 
 def metric_function(
-    model, maneuver: AbstractManeuver, metrics: Sequence[str], wrt: Sequence[str], **settings
+    model, maneuver: AbstractManeuver, metrics: Sequence[str], wrt: Sequence[str | Callable], **settings
 ) -> Callable[[dict], Float[Array, " metrics"]]:
     """`f(values) -> metrics`: the summary metrics as a function of the named parameters.
 
@@ -312,13 +372,11 @@ def metric_function(
     **Returns:** a pure function of a dict `{name: scalar}` returning the metrics stacked in
     the order of `metrics`, shape `(len(metrics),)` (SI units of each metric).
     """
-    metrics = _check_metrics(metrics)
+    metrics = _check_metrics(metrics, model)
     params = resolve_parameters(wrt, model, maneuver)
 
     def f(values: dict) -> Float[Array, " metrics"]:
-        mo, ma = model, maneuver
-        for p in params:
-            mo, ma = p.set(mo, ma, values[p.name])
+        mo, ma = _apply(params, model, maneuver, values)
         out = summarize(simulate(mo, ma, **settings))
         return jnp.stack([out[k] for k in metrics])
 
@@ -465,7 +523,7 @@ def sensitivities(
     maneuver: AbstractManeuver,
     *,
     metrics: Sequence[str],
-    wrt: Sequence[str],
+    wrt: Sequence[str | Callable],
     mode: str = "auto",
     **settings,
 ) -> Sensitivities:
@@ -491,7 +549,7 @@ def sensitivities(
 
     **Returns:** a :class:`Sensitivities` (`jacobian` shape `(M, P)`).
     """
-    metrics = _check_metrics(metrics)
+    metrics = _check_metrics(metrics, model)
     params = resolve_parameters(wrt, model, maneuver)
     names = tuple(p.name for p in params)
     mode = _resolve_mode(mode, len(metrics), len(names))
@@ -527,7 +585,7 @@ def envelope_sensitivities(
     accel_g: Float[ArrayLike, " n"] | Sequence[float],
     *,
     metrics: Sequence[str],
-    wrt: Sequence[str],
+    wrt: Sequence[str | Callable],
     mode: str = "auto",
     gravity: float = G0,
     **settings,
@@ -548,7 +606,7 @@ def envelope_sensitivities(
     accel_g = jnp.atleast_1d(jnp.asarray(accel_g, dtype=float))
     if accel_g.ndim != 1:
         raise ValueError(f"envelope_sensitivities: accel_g must be 1-D, got shape {accel_g.shape}")
-    metrics = _check_metrics(metrics)
+    metrics = _check_metrics(metrics, model)
     nominal = LevelFlight(accel_g[0] * G0, gravity=gravity)
     params = resolve_parameters(wrt, model, nominal)
     names = tuple(p.name for p in params)

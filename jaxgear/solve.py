@@ -28,17 +28,17 @@ what happened, so vmapped sweeps keep going.
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import ClassVar, Literal, overload
 
 import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
 import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float
 
+from ._linsolve import ShardableLU
 from .bearing import bearing_load_components
 from .gearbox import (
     BaseLoads,
@@ -57,7 +57,6 @@ __all__ = [
     "simulate",
     "simulate_batch",
     "static_equilibrium",
-    "static_equilibrium_result",
 ]
 
 _Q_SCALE = 1e-6  # state scaling: η / 1e-6 (m·√kg) is O(1) for micrometre vibration
@@ -98,16 +97,35 @@ class UnrolledTsit5(dfx.AbstractAdaptiveSolver):
         f0 = solver_state
         if made_jump is not False:  # static False unless the solve has jumps
             f0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args), lambda: f0)
-        ks = [dt * f0]
+        # the state may be a pytree (e.g. BacksolveAdjoint's augmented state): every
+        # combination is taken leaf by leaf, in the same order of operations as for an array
+        tmap = jax.tree_util.tree_map
+
+        # the increment of each stage through the term's own control and product (for an
+        # ODETerm exactly dt * f, as before; the augmented terms of BacksolveAdjoint define
+        # their own, so stepping them as dt * f gave a wrong adjoint)
+        control = terms.contr(t0, t1)
+
+        def scale(f):
+            return terms.prod(f, control)
+
+        def combine(base, coefs):
+            cs = [float(c) for c in coefs if c != 0.0]
+            sel = [k for c, k in zip(coefs, ks) if c != 0.0]
+            if base is None:
+                return tmap(lambda *kk: sum(c * k for c, k in zip(cs, kk)), *sel)
+            return tmap(lambda y, *kk: y + sum(c * k for c, k in zip(cs, kk)), base, *sel)
+
+        ks = [scale(f0)]
         f = f0
         for i, a in enumerate(tab.a_lower):
-            yi = y0 + sum(float(a[j]) * ks[j] for j in range(len(a)) if a[j] != 0.0)
+            yi = combine(y0, a)
             f = terms.vf(t0 + float(tab.c[i]) * dt, yi, args)
-            ks.append(dt * f)
+            ks.append(scale(f))
         # the last stage is at (t1, y1) (a_lower[-1] = b_sol, c[-1] = 1): its f is the FSAL
-        y1 = y0 + sum(float(b) * k for b, k in zip(tab.b_sol, ks) if b != 0.0)
-        y_error = sum(float(b) * k for b, k in zip(tab.b_error, ks) if b != 0.0)
-        dense_info = {"y0": y0, "y1": y1, "k": jnp.stack(ks)}
+        y1 = combine(y0, tab.b_sol)
+        y_error = combine(None, tab.b_error)
+        dense_info = {"y0": y0, "y1": y1, "k": tmap(lambda *k: jnp.stack(k), *ks)}
         return y1, y_error, dense_info, f, dfx.RESULTS.successful
 
 
@@ -133,6 +151,10 @@ class Response(eqx.Module):
       outside the model's range; see `jaxgear.results`); `num_steps`: accepted + rejected
       steps.
     - `f_mesh`, `f_shaft1`, `f_shaft2`: Hz (static, for spectral labels).
+    - gear trains (docs/gear-trains.md): `mesh` is the first mesh's; `extra_meshes` the same
+      dicts of the other meshes (None for a two-shaft model), `mesh_names` the name of every
+      mesh and `mesh_frequencies` their mesh frequencies, Hz (static; `()` for a two-shaft
+      model).
     """
 
     ts: Float[Array, " T"]
@@ -149,6 +171,9 @@ class Response(eqx.Module):
     f_mesh: float = eqx.field(static=True)
     f_shaft1: float = eqx.field(static=True)
     f_shaft2: float = eqx.field(static=True)
+    extra_meshes: tuple[dict, ...] | None = None
+    mesh_names: tuple[str, ...] = eqx.field(static=True, default=())
+    mesh_frequencies: tuple[float, ...] = eqx.field(static=True, default=())
 
     def bearing(self, i: int) -> dict:
         """x, y, z, radial and angle time histories of bearing `i` (1-based)."""
@@ -176,10 +201,10 @@ _S = 2.0**-20  # Newton unknown q / 2^-20 (~1 µm): a power of two, so the scali
 
 
 def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps):
-    """Static equilibrium and its result code (see `static_equilibrium`)."""
+    """Static equilibrium and its result code: the one implementation, for
+    :func:`static_equilibrium` and the solve's start (`_reduce`)."""
     K = model.stiffness_matrix()
     n = model.n_dof
-    md = np.asarray(model.mesh_dofs)
     zeros = jnp.zeros(n)
     t = jnp.asarray(t, dtype=float)
     base = model.base_loads()
@@ -195,10 +220,14 @@ def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps
         K, F0 = args
         return K @ q - F0 - nonlinear_force(elements, t, q, zeros, static=True)
 
-    # linear start: mesh as a linear spring k̄ V Vᵀ preloaded by the backlash
-    Km = model.mesh.linearised_stiffness(jnp.zeros(()))
-    q = jnp.linalg.solve(K.at[np.ix_(md, md)].add(Km),
-                         F0 + jnp.zeros_like(F0).at[md].add(model.mesh.preload_vector()))
+    # linear start: mesh as a linear spring k̄ V Vᵀ preloaded by the backlash (every mesh of
+    # a gear train)
+    K_start, F_start = K, jnp.zeros_like(F0)
+    for el, dofs in zip(model.meshes, model.meshes_dofs):
+        md = np.asarray(dofs)
+        K_start = K_start.at[np.ix_(md, md)].add(el.linearised_stiffness(jnp.zeros(())))
+        F_start = F_start.at[md].add(el.preload_vector())
+    q = jnp.linalg.solve(K_start, F0 + F_start)
     # Ten Newton steps with the element Jacobians (quadratic convergence: at round-off after
     # a few), kept as the starting point so that the results recorded with them reproduce
     # bit for bit; then optimistix's Newton root find from there checks convergence and
@@ -221,13 +250,19 @@ def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps
     def scaled(z, args):
         return residual(z * _S, args) / f_ref
 
+    # ShardableLU: lineax's LU, usable inside jax.shard_map too (sharded sweeps; see
+    # jaxgear/_linsolve.py)
+    # the tolerances cannot be tighter than the arithmetic: in float32 (eps 1.2e-7) the
+    # Newton steps and the scaled residual stall at ~1e-4…1e-3 (float64: 1e4 eps = 2e-12, so the
+    # default 1e-10 is kept unchanged)
+    floor = 1e4 * float(jnp.finfo(K.dtype).eps)
     sol = optx.root_find(
         scaled,
-        optx.Newton(rtol=rtol, atol=atol, linear_solver=lx.LU()),
+        optx.Newton(rtol=max(rtol, floor), atol=max(atol, floor), linear_solver=ShardableLU()),
         q_newton / _S,
         args=(K, F0),
         max_steps=max_steps,
-        adjoint=optx.ImplicitAdjoint(linear_solver=lx.LU()),
+        adjoint=optx.ImplicitAdjoint(linear_solver=ShardableLU()),
         throw=False,
     )
     q_root = sol.value * _S
@@ -239,24 +274,20 @@ def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps
     return q, result
 
 
-@eqx.filter_jit
-def static_equilibrium_result(
-    model: Gearbox,
-    maneuver: AbstractManeuver,
-    *,
-    t: Float[ArrayLike, ""] = 0.0,
-    rtol: float = 1e-10,
-    atol: float = 1e-10,
-    max_steps: int = 50,
-) -> tuple[Float[Array, " n"], RESULTS]:
-    """:func:`static_equilibrium` without raising: `(q_s, result)`.
-
-    `result` is `RESULTS.successful` or `RESULTS.static_equilibrium_failed`.
-    """
-    return _static(model, maneuver, t, rtol, atol, max_steps)
+@overload
+def static_equilibrium(
+    model: Gearbox, maneuver: AbstractManeuver, *, t: Float[ArrayLike, ""] = 0.0,
+    rtol: float = 1e-10, atol: float = 1e-10, max_steps: int = 50, throw: Literal[True] = True,
+) -> Float[Array, " n"]: ...
 
 
-@eqx.filter_jit
+@overload
+def static_equilibrium(
+    model: Gearbox, maneuver: AbstractManeuver, *, t: Float[ArrayLike, ""] = 0.0,
+    rtol: float = 1e-10, atol: float = 1e-10, max_steps: int = 50, throw: Literal[False],
+) -> tuple[Float[Array, " n"], RESULTS]: ...
+
+
 def static_equilibrium(
     model: Gearbox,
     maneuver: AbstractManeuver,
@@ -265,7 +296,8 @@ def static_equilibrium(
     rtol: float = 1e-10,
     atol: float = 1e-10,
     max_steps: int = 50,
-) -> Float[Array, " n"]:
+    throw: bool = True,
+) -> Float[Array, " n"] | tuple[Float[Array, " n"], RESULTS]:
     r"""Static equilibrium under the mean loads at time `t` (Newton, docs/equations.md).
 
     Solves $K q - F_{torque} - F_{base}(t, q) - F_{nl,mean}(q) = 0$ with the phase-averaged
@@ -275,7 +307,7 @@ def static_equilibrium(
     method from there. Converged when successive iterates agree to `rtol`/`atol` in units of
     2⁻²⁰ m (≈ 1 µm) and the residual is below `atol` of the load scale; differentiated by the
     implicit function theorem (`optimistix.ImplicitAdjoint`), so gradients do not depend on
-    the iterations.
+    the iterations. (`simulate` starts from this same solve.)
 
     **Arguments:**
 
@@ -283,11 +315,20 @@ def static_equilibrium(
     - `t`: time at which the maneuver's loads are taken, s.
     - `rtol`, `atol`: Newton tolerances (scaled units, above).
     - `max_steps`: Newton iteration limit.
+    - `throw`: raise (also under `jit`) when Newton did not converge; with `throw=False`
+      nothing raises and the result code is returned with the solution.
 
-    **Returns:** `q_s`, shape `(n,)`. Raises (also under `jit`) when Newton did not
-    converge; see :func:`static_equilibrium_result` for the non-raising form.
+    **Returns:** `q_s`, shape `(n,)`; with `throw=False` the pair `(q_s, result)`, `result`
+    being `jaxgear.RESULTS.successful` or `RESULTS.static_equilibrium_failed`.
     """
+    return _static_jit(model, maneuver, t, rtol, atol, max_steps, bool(throw))
+
+
+@eqx.filter_jit
+def _static_jit(model, maneuver, t, rtol, atol, max_steps, throw):
     q, result = _static(model, maneuver, t, rtol, atol, max_steps)
+    if not throw:
+        return q, result
     return eqx.error_if(q, result == RESULTS.static_equilibrium_failed,
                         "jaxgear.static_equilibrium: " + RESULTS[RESULTS.static_equilibrium_failed])
 
@@ -322,17 +363,21 @@ class _Reduced(eqx.Module):
     valid: Array  # static equilibrium converged, inside the model's range (else the ODE is η̇ = 0)
     w_ref: float = eqx.field(static=True)
     base_folded: bool = eqx.field(static=True, default=False)  # steady maneuver folded in
+    load_B: Array | None = None  # M_r⁻¹ Φ_nodeᵀ of a periodic external load (PeriodicLoad)
+    speed: Array | None = None  # the driving-shaft speed (external load frequency)
 
 
 def _reduce(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> _Reduced:
-    Phi = jax.lax.stop_gradient(model.basis)
+    # the basis is a leaf: constant for every stored parameter, and differentiable when the
+    # geometry rebuilds it (jaxgear.geometry)
+    Phi = model.basis
     M = model.mass_matrix()
     K = model.stiffness_matrix()
     C = model.damping_matrix()
     q_s, result = _static(model, maneuver, 0.0, 1e-10, 1e-10, 50)
     Mr = Phi.T @ M @ Phi
     Kr = Phi.T @ K @ Phi
-    omega = jax.lax.stop_gradient(model.basis_omega)
+    omega = model.basis_omega
     Cr = Phi.T @ C @ Phi + 2.0 * model.modal_damping_ratio * jnp.diag(omega)
     Minv = jnp.linalg.inv(Mr)
     A_lin = Minv @ jnp.concatenate([Kr, Cr], axis=1)
@@ -348,9 +393,13 @@ def _reduce(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> _Reduced:
         c, A_lin = base.fold(c, A_lin, maneuver, u_s, Phi_P)
     elements = nonlinear_elements(model, runtime=True)
     el_idx = [np.asarray(e.dofs) for e in elements]
-    md = np.asarray(model.mesh_dofs)
-    da_s = model.mesh.mesh.center_distance_offset(q_s[md])
-    valid = (result == RESULTS.successful) & (jnp.abs(da_s) <= model.mesh.da_max)
+    valid = result == RESULTS.successful
+    for el, dofs in zip(model.meshes, model.meshes_dofs):  # every mesh inside its fits' range
+        da_s = el.mesh.center_distance_offset(q_s[np.asarray(dofs)])
+        valid = valid & (jnp.abs(da_s) <= el.da_max)
+    load_B = None
+    if maneuver.forced:  # a periodic external load on one node (maneuver.PeriodicLoad)
+        load_B = Minv @ Phi[np.asarray(model.node_dofs[maneuver.node]), :].T
     return _Reduced(
         t_ramp=jnp.asarray(t_ramp, dtype=float),
         Phi=Phi,
@@ -368,6 +417,8 @@ def _reduce(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> _Reduced:
         valid=valid,
         w_ref=2.0 * math.pi * model.f_mesh,
         base_folded=folded,
+        load_B=load_B,
+        speed=model.speed,
     )
 
 
@@ -380,6 +431,8 @@ def _accel(maneuver, red: _Reduced, t, eta, etad):
         else:
             u = ud = red.u_s
         acc = red.base.add_to(acc, maneuver, t, u, ud)
+    if maneuver.forced:  # zero-mean periodic external load (maneuver.PeriodicLoad)
+        acc = acc + red.load_B @ maneuver.external_load(t, red.speed)
     states = [(q0 + P @ eta, P @ etad) for q0, P in zip(red.el_q_s, red.el_Phi)]
     for B, g in zip(red.el_B, element_forces(red.elements, t, states, _ramp(t, red.t_ramp))):
         acc = acc + B @ g
@@ -419,6 +472,7 @@ def simulate(
     dt0: float | None = None,
     throw: bool = True,
     progress: bool = False,
+    initial_state: tuple[Float[ArrayLike, " n"], Float[ArrayLike, " n"]] | None = None,
 ) -> Response:
     """Simulate `model` under `maneuver` from its static equilibrium (docs/equations.md, docs/outputs.md).
 
@@ -432,9 +486,11 @@ def simulate(
     - `solver`, `stepsize_controller`, `adjoint`: diffrax objects; defaults
       :class:`UnrolledTsit5` (Tsit5),
       `PIDController(rtol, atol)` from the case settings, `RecursiveCheckpointAdjoint()`.
-      The reduced system reaches the vector field through diffrax's `args`, so every
-      diffrax adjoint works (`BacksolveAdjoint`, `ForwardMode` for forward-mode
-      derivatives, ...).
+      The reduced system reaches the vector field through diffrax's `args` (a pytree of
+      arrays) and the default solver steps pytree states, so other adjoints run:
+      `ForwardMode` (forward-mode derivatives) agrees with the default to round-off;
+      `BacksolveAdjoint` (the continuous adjoint, solved backwards: memory independent of
+      the step count) agrees to the integration error (tests/test_adjoints.py).
     - `max_steps`: solver step limit.
     - `dt0`: initial step, s (the step of a `diffrax.ConstantStepSize` controller); default
       `0.02 / f_m`.
@@ -442,12 +498,22 @@ def simulate(
       successful; with `throw=False` nothing raises and `Response.result` says what happened
       (:class:`jaxgear.RESULTS`, :func:`jaxgear.result_message`).
     - `progress`: show a diffrax progress bar (tqdm).
+    - `initial_state`: `(q0, qdot0)` at t = 0 in full coordinates (m, rad; m/s, rad/s),
+      shape `(n,)` each, instead of the static equilibrium; projected M-orthogonally onto
+      the Ritz basis about the static state (docs/steady-state.md#initial-state). The
+      excitation is then not ramped in (it is fully on from t = 0).
 
     **Returns:** a :class:`Response`.
     """
     args = _solve_settings(model, duration, transient, sample_rate, solver, stepsize_controller,
                            adjoint, max_steps, dt0, progress)
-    return _simulate(model, maneuver, *args[:5], throw, *args[5:])
+    if initial_state is not None:
+        q0, qd0 = (jnp.asarray(x, dtype=float) for x in initial_state)
+        if q0.shape != (model.n_dof,) or qd0.shape != (model.n_dof,):
+            raise ValueError(f"simulate: initial_state has shapes {q0.shape}, {qd0.shape}; "
+                             f"expected ({model.n_dof},) each (q0, qdot0)")
+        initial_state = (q0, qd0)
+    return _simulate(model, maneuver, *args[:5], throw, *args[5:], initial_state=initial_state)
 
 
 def simulate_batch(model: Gearbox, maneuvers: AbstractManeuver, **settings) -> Response:
@@ -498,7 +564,7 @@ def _solve_settings(model, duration, transient, sample_rate, solver, stepsize_co
 
 @eqx.filter_jit
 def _simulate(model, maneuver, ts, solver, controller, adjoint, max_steps, throw, meter, dt0,
-              batched=False):
+              batched=False, initial_state=None):
     # the excitation (stiffness fluctuation, TE, runout) is ramped in over the first half of
     # the transient, so the start from the static equilibrium does not ring the slow modes
     m = model.n_modes
@@ -509,9 +575,17 @@ def _simulate(model, maneuver, ts, solver, controller, adjoint, max_steps, throw
         red = eqx.filter_vmap(lambda man: _reduce(model, man, 0.5 * ts[0]))(maneuver)
         y0 = jnp.zeros((red.q_s.shape[0], 2 * m))
         term = dfx.ODETerm(_batched_vector_field)
-    else:
+    elif initial_state is None:
         red = _reduce(model, maneuver, 0.5 * ts[0])
         y0 = jnp.zeros(2 * m)
+        term = dfx.ODETerm(_vector_field)
+    else:  # a given state at t = 0: no start-up ramp, η₀ = (ΦᵀMΦ)⁻¹ΦᵀM(q₀ − q_s)
+        red = _reduce(model, maneuver, 0.0)
+        PM = red.Phi.T @ model.mass_matrix()
+        Mr = PM @ red.Phi
+        eta0 = jnp.linalg.solve(Mr, PM @ (initial_state[0] - red.q_s))
+        etad0 = jnp.linalg.solve(Mr, PM @ initial_state[1])
+        y0 = jnp.concatenate([eta0 / _Q_SCALE, etad0 / (_Q_SCALE * red.w_ref)])
         term = dfx.ODETerm(_vector_field)
     sol = dfx.diffeqsolve(
         term,
@@ -541,18 +615,23 @@ def _simulate(model, maneuver, ts, solver, controller, adjoint, max_steps, throw
     return res
 
 
-def _result_code(model, red, sol_result, q, mesh_out) -> RESULTS:
-    """The first failure of the solve (jaxgear.results docstring), or successful."""
-    da_max = model.mesh.da_max
-    da = mesh_out["center_distance_offset"]
+def _result_code(model, red, sol_result, q, mesh_out, extra=()) -> RESULTS:
+    """The first failure of the solve (jaxgear.results docstring), or successful (`extra`:
+    the outputs of a gear train's other meshes, checked like the first)."""
+    outs = (mesh_out, *extra)
+    da_bad = ~red.valid
+    neg = {"stiffness": False, "contact_length": False, "backlash": False}
+    for el, o in zip(model.meshes, outs):
+        da_bad = da_bad | (jnp.max(jnp.abs(o["center_distance_offset"])) > el.da_max)
+        neg = {k: v | (jnp.min(o[k]) < 0.0) for k, v in neg.items()}
     checks = (
         (red.result != RESULTS.successful, RESULTS.static_equilibrium_failed),
-        (~red.valid | (jnp.max(jnp.abs(da)) > da_max), RESULTS.center_distance_out_of_range),
+        (da_bad, RESULTS.center_distance_out_of_range),
         (None, RESULTS.promote(sol_result)),
         (~jnp.all(jnp.isfinite(q)), RESULTS.nonfinite_state),
-        (jnp.min(mesh_out["stiffness"]) < 0.0, RESULTS.negative_mesh_stiffness),
-        (jnp.min(mesh_out["contact_length"]) < 0.0, RESULTS.negative_contact_length),
-        (jnp.min(mesh_out["backlash"]) < 0.0, RESULTS.negative_backlash),
+        (neg["stiffness"], RESULTS.negative_mesh_stiffness),
+        (neg["contact_length"], RESULTS.negative_contact_length),
+        (neg["backlash"], RESULTS.negative_backlash),
     )
     result = RESULTS.successful
     for bad, code in reversed(checks):  # the first check that fails wins
@@ -591,7 +670,11 @@ def _postprocess(model, maneuver, red, ts, eta, etad, sol) -> Response:
         accel = etadd @ Phi[np.asarray(model.measurement_dofs), :].T
     md = np.asarray(model.mesh_dofs)
     mesh_out = jax.vmap(model.mesh.outputs)(ts, q[:, md], qdot[:, md])
-    loads = jnp.stack([jax.vmap(b.load)(q, qdot, ts) for b in model.bearings], axis=1)
+    extra = tuple(jax.vmap(el.outputs)(ts, q[:, np.asarray(d)], qdot[:, np.asarray(d)])
+                  for el, d in zip(model.meshes[1:], model.extra_mesh_dofs))
+    from .rolling import model_bearings  # rolling bearings' speeds follow model.speed
+
+    loads = jnp.stack([jax.vmap(b.load)(q, qdot, ts) for b in model_bearings(model)], axis=1)
     ni, no = model.node_dofs["power_input"], model.node_dofs["power_output"]
     return Response(
         ts=ts,
@@ -603,9 +686,12 @@ def _postprocess(model, maneuver, red, ts, eta, etad, sol) -> Response:
         output_disp=q[:, np.asarray(no)],
         bearing_loads=loads,
         mesh=mesh_out,
-        result=_result_code(model, red, sol.result, q, mesh_out),
+        result=_result_code(model, red, sol.result, q, mesh_out, extra),
         num_steps=sol.stats["num_steps"],
         f_mesh=model.f_mesh,
         f_shaft1=model.f_shaft1,
         f_shaft2=model.f_shaft2,
+        extra_meshes=extra or None,
+        mesh_names=model.mesh_names,
+        mesh_frequencies=model.mesh_frequencies,
     )

@@ -24,6 +24,10 @@ code), `chunk_done` (chunk), `<signal>_spectrum` (case, maneuver, frequency); th
 store whose fingerprint differs is refused with a one-line error and left untouched; a spec
 error is raised before anything is written. A case whose solve fails (result code) or gives
 a non-finite metric is recorded as failed, with its parameters, and the others go on.
+
+**Several processes** (`jax.distributed`): every process runs the same `study` call; each
+computes its share of the chunks on its own devices and process 0 gathers them and writes the
+store (docs/scale-out.md, "Several hosts").
 """
 
 from __future__ import annotations
@@ -55,7 +59,7 @@ from .sampling import (
     sample,
     sensitivity_ranking,
 )
-from .sweep import gearbox_group_size, sharded_map
+from .sweep import device_mesh, gearbox_group_size, sharded_map
 from .units import G0
 
 __all__ = [
@@ -63,6 +67,7 @@ __all__ = [
     "FunctionModel",
     "StudyResult",
     "StudySpec",
+    "as_float32",
     "open_study",
     "parameter_range",
     "read_spec",
@@ -235,7 +240,7 @@ def _gearbox_case(shared, group):
         res = simulate(mo, ma, throw=False, **dict(settings))
         summ = summarize(res)
         out = {k: summ[k] for k in metrics}
-        code = jnp.asarray(getattr(res.result, "_value", res.result))
+        code = jnp.asarray(jax.tree_util.tree_leaves(res.result)[0])
         sig = {"dte": res.mesh["dte"], "casing_accel_x": res.accel_measurement[:, 0],
                "mesh_force_normal": res.mesh["force_normal"]}
         spec = {s: amplitude_spectrum(sig[s], 1.0)[1] for s in spectra}
@@ -392,7 +397,7 @@ def study(
     group_size: int | None = None,
     progress: bool | Callable[[dict], None] = False,
     **settings,
-) -> StudyResult:
+) -> StudyResult | None:
     """Run (or resume) a sampled study of `model`, written chunk by chunk to `store`.
 
     **Arguments:**
@@ -407,13 +412,21 @@ def study(
     - `spectra`: signals whose one-sided amplitude spectra are kept per case (`SPECTRA`).
     - `chunk_size`: cases per chunk (the memory bound: one chunk of responses at a time).
     - `method`, `seed`: sampling (`"lhs"` or `"random"`; :func:`jaxgear.sampling.sample`).
-    - `devices`, `group_size`: shard each chunk across devices (:func:`jaxgear.sweep`).
+    - `devices`, `group_size`: shard each chunk across devices (:func:`jaxgear.sweep`); with
+      several processes (`jax.distributed.initialize`), this process's own devices (a count
+      of `jax.local_devices()` or a list of them; default its first).
     - `progress`: `True` prints one line per chunk to stderr; a callable gets a dict
       (`chunk`, `chunks`, `cases_done`, `failed`, `seconds`) after each chunk.
     - `settings`: `duration`, `transient`, `sample_rate`, ... as for :func:`jaxgear.simulate`.
 
-    **Returns:** the :class:`StudyResult` of the store. **Raises:** `ValueError` (one line,
-    naming the field) for a bad specification or a store of another study, before writing.
+    **Several processes.** After `jax.distributed.initialize`, every process calls `study`
+    with the same arguments: the chunks still to do are dealt round-robin to the processes,
+    each computes its chunks on its own devices, and process 0 gathers them (a collective per
+    round), writes the store and reports progress; resuming works as with one process.
+
+    **Returns:** the :class:`StudyResult` of the store (None on processes other than 0 with
+    several processes). **Raises:** `ValueError` (one line, naming the field) for a bad
+    specification or a store of another study, before writing (on every process alike).
     """
     import h5netcdf
 
@@ -450,8 +463,14 @@ def study(
         raise ValueError("study: parameters['overload'] - the overload is given by overloads_g")
     man0 = LevelFlight(float(og[0]) * G0)
     setters = _setters(model, man0, list(parameters), where)
+    if jax.process_count() > 1:
+        devices = _process_devices(devices)
+    device_mesh(devices, where="study: devices")  # more devices than exist: before writing
     if not is_fn:
         group_size = gearbox_group_size(devices, group_size)
+    elif group_size is not None and (isinstance(group_size, bool) or not (
+            isinstance(group_size, (int, np.integer)) and group_size >= 1)):
+        raise ValueError(f"study: group_size={group_size!r} must be an integer >= 1")
     franges = dict(model.ranges) if is_fn else {}
     for name, d in parameters.items():
         rng = franges.get(name, (-math.inf, math.inf, False)) if is_fn else parameter_range(name)
@@ -486,21 +505,32 @@ def study(
     fingerprint = h.hexdigest()
 
     store = pathlib.Path(store)
-    if store.exists():
-        try:
+    n_proc, pid = jax.process_count(), jax.process_index()
+    # the store is read and written by process 0 only; its verdict and the finished chunks
+    # are broadcast, so that every process skips the same chunks (and fails alike)
+    problem, other, done = 0, None, np.zeros(n_chunks, dtype=np.int8)
+    if pid == 0:
+        problem, other = _open_store(store, fingerprint)
+        if problem == 0 and other is None:
+            _create_store(store, fingerprint, spec, P, og, metrics, spectra, freqs, n_chunks)
+        if problem == 0:
             with h5netcdf.File(store, "r") as f:
-                other = f.attrs.get("study_fingerprint")
-        except OSError as e:
-            raise ValueError(f"study: store {str(store)!r} exists and is not a netCDF study "
-                             f"store ({type(e).__name__}); choose another path") from None
-        if other != fingerprint:
-            raise ValueError(f"study: store {str(store)!r} belongs to a different study "
-                             f"(fingerprint {str(other)[:12]} != {fingerprint[:12]}); choose "
-                             "another path or delete it")
-    else:
-        _create_store(store, fingerprint, spec, P, og, metrics, spectra, freqs, n_chunks)
+                done = np.asarray(f.variables["chunk_done"][...], dtype=np.int8)
+    if n_proc > 1:
+        from jax.experimental import multihost_utils
 
-    # ---- evaluate the missing chunks
+        problem, done = (np.asarray(x) for x in multihost_utils.broadcast_one_to_all(
+            (np.int32(problem), done)))
+    if problem == 1:
+        raise ValueError(f"study: store {str(store)!r} exists and is not a netCDF study store; "
+                         "choose another path")
+    if problem == 2:
+        raise ValueError(f"study: store {str(store)!r} belongs to a different study "
+                         f"(fingerprint {str(other)[:12] if pid == 0 else '(on process 0)'} != "
+                         f"{fingerprint[:12]}); choose another path or delete it")
+
+    # ---- evaluate the missing chunks: with several processes, each computes one chunk of
+    # every round on its own devices, and process 0 gathers and writes them
     k = og.size
     mans = eqx.filter_vmap(lambda a: LevelFlight(a * G0))(jnp.asarray(og))
     if is_fn:
@@ -509,12 +539,8 @@ def study(
         setters_key = _Setters(tuple((nm, setters[nm]) for nm in names))
         fn = _gearbox_case
         shared = (model, setters_key, metrics, spectra, tuple(sorted(settings.items())))
-    with h5netcdf.File(store, "r") as f:
-        done = np.asarray(f.variables["chunk_done"][...]) == 1
-    t0 = time.perf_counter()
-    for c in range(n_chunks):
-        if done[c]:
-            continue
+
+    def run_chunk(c):
         lo, hi = c * chunk_size, min(n, (c + 1) * chunk_size)
         idx = np.minimum(np.arange(lo, lo + chunk_size), hi - 1)  # pad: one shape, one compile
         vals = {nm: np.repeat(P[idx, j], k) for j, nm in enumerate(names)}
@@ -522,34 +548,96 @@ def study(
             lambda x: jnp.tile(x, (chunk_size,) + (1,) * (x.ndim - 1)) if eqx.is_array(x) else x,
             mans)
         key = np.tile(np.abs(og), chunk_size)
-        out, spec_out, code = sharded_map(
-            fn, ({nm: jnp.asarray(v) for nm, v in vals.items()}, batch_m), shared=shared,
-            devices=devices, group_size=group_size, sort_key=key)
-        m = hi - lo
-        out = {nm: v.reshape(chunk_size, k)[:m] for nm, v in out.items()}
-        spec_out = {nm: v.reshape(chunk_size, k, -1)[:m] for nm, v in spec_out.items()}
-        code = code.reshape(chunk_size, k)[:m]
-        finite = np.all(np.stack([np.isfinite(v) for v in out.values()]), axis=0)
-        status = np.where((code == 0) & finite, _OK, _FAILED).astype(np.int8)
-        with h5netcdf.File(store, "a") as f:
-            for nm, v in out.items():
-                f.variables[nm][lo:hi, :] = np.where(status == _OK, v, np.nan)
-            for nm, v in spec_out.items():
-                f.variables[f"{nm}_spectrum"][lo:hi, :, :] = v
-            f.variables["status"][lo:hi, :] = status
-            f.variables["solver_result"][lo:hi, :] = code.astype(np.int32)
-            f.variables["chunk_done"][c] = 1
-        del out, spec_out
-        info = {"chunk": c + 1, "chunks": n_chunks, "cases_done": hi,
-                "failed": int(np.sum(np.any(status == _FAILED, axis=1))),
-                "seconds": time.perf_counter() - t0}
-        if callable(progress):
-            progress(info)
-        elif progress:
-            print(f"study: chunk {c + 1}/{n_chunks} written ({hi}/{n} cases, "
-                  f"{info['failed']} failed in this chunk, {info['seconds']:.1f} s)",
-                  file=sys.stderr, flush=True)
+        return sharded_map(fn, ({nm: jnp.asarray(v) for nm, v in vals.items()}, batch_m),
+                           shared=shared, devices=devices, group_size=group_size, sort_key=key)
+
+    todo = [c for c in range(n_chunks) if not done[c]]
+    t0 = time.perf_counter()
+    for r in range(0, len(todo), n_proc):
+        round_ = todo[r:r + n_proc]
+        # a process without a chunk in the last round recomputes the round's last one (the
+        # gather needs the same shapes everywhere; its copy is not written)
+        res = run_chunk(round_[min(pid, len(round_) - 1)])
+        if n_proc > 1:
+            res = multihost_utils.process_allgather(res)  # leading axis: the process
+        for j, c in enumerate(round_):
+            one = jax.tree_util.tree_map(lambda x, j=j: x[j], res) if n_proc > 1 else res
+            if pid == 0:
+                info = _write_chunk(store, c, one, n, chunk_size, k, n_chunks, t0)
+                if callable(progress):
+                    progress(info)
+                elif progress:
+                    print(f"study: chunk {c + 1}/{n_chunks} written ({info['cases_done']}/{n} "
+                          f"cases, {info['failed']} failed in this chunk, "
+                          f"{info['seconds']:.1f} s)", file=sys.stderr, flush=True)
+        del res
+    if n_proc > 1:
+        multihost_utils.sync_global_devices("jaxgear.study: store written")
+        if pid != 0:
+            return None
     return open_study(store)
+
+
+def _process_devices(devices) -> list:
+    """With several processes, a study's `devices` are this process's own: `None` (its first
+    device), a count of `jax.local_devices()`, or a list or mesh of them."""
+    local, pid = jax.local_devices(), jax.process_index()
+    if devices is None:
+        return local[:1]
+    if isinstance(devices, (int, np.integer)) and not isinstance(devices, bool):
+        if not 1 <= int(devices) <= len(local):
+            raise ValueError(f"study: devices={int(devices)}: only {len(local)} device(s) exist "
+                             f"on process {pid} (with several processes, devices counts each "
+                             "process's own)")
+        return local[: int(devices)]
+    devs = (list(np.asarray(devices.devices).reshape(-1)) if isinstance(devices, jax.sharding.Mesh)
+            else list(devices))
+    foreign = [d for d in devs if getattr(d, "process_index", pid) != pid]
+    if foreign:
+        raise ValueError(f"study: devices: {foreign[0]} belongs to process "
+                         f"{foreign[0].process_index}; with several processes each process runs "
+                         "its chunks on its own devices (jax.local_devices())")
+    return devs
+
+
+def _open_store(store: pathlib.Path, fingerprint: str) -> tuple[int, str | None]:
+    """`(problem, fingerprint found)`: problem 0 (none; None: no store yet), 1 (not a study
+    store) or 2 (another study's store)."""
+    import h5netcdf
+
+    if not store.exists():
+        return 0, None
+    try:
+        with h5netcdf.File(store, "r") as f:
+            other = f.attrs.get("study_fingerprint")
+    except OSError:
+        return 1, None
+    return (0 if other == fingerprint else 2), other
+
+
+def _write_chunk(store, c, res, n, chunk_size, k, n_chunks, t0) -> dict:
+    """Write chunk `c`'s `(metrics, spectra, codes)` into the store; returns the progress info."""
+    import h5netcdf
+
+    out, spec_out, code = res
+    lo, hi = c * chunk_size, min(n, (c + 1) * chunk_size)
+    m = hi - lo
+    out = {nm: np.asarray(v).reshape(chunk_size, k)[:m] for nm, v in out.items()}
+    spec_out = {nm: np.asarray(v).reshape(chunk_size, k, -1)[:m] for nm, v in spec_out.items()}
+    code = np.asarray(code).reshape(chunk_size, k)[:m]
+    finite = np.all(np.stack([np.isfinite(v) for v in out.values()]), axis=0)
+    status = np.where((code == 0) & finite, _OK, _FAILED).astype(np.int8)
+    with h5netcdf.File(store, "a") as f:
+        for nm, v in out.items():
+            f.variables[nm][lo:hi, :] = np.where(status == _OK, v, np.nan)
+        for nm, v in spec_out.items():
+            f.variables[f"{nm}_spectrum"][lo:hi, :, :] = v
+        f.variables["status"][lo:hi, :] = status
+        f.variables["solver_result"][lo:hi, :] = code.astype(np.int32)
+        f.variables["chunk_done"][c] = 1
+    return {"chunk": c + 1, "chunks": n_chunks, "cases_done": hi,
+            "failed": int(np.sum(np.any(status == _FAILED, axis=1))),
+            "seconds": time.perf_counter() - t0}
 
 
 def _create_store(path, fingerprint, spec, P, og, metrics, spectra, freqs, n_chunks) -> None:
@@ -631,16 +719,44 @@ class StudySpec:
     group_size: int | None
     source: str
 
-    def run(self, *, progress: bool | Callable = False) -> StudyResult:
-        """Build the case's model and run (or resume) the study."""
+    def run(self, *, progress: bool | Callable = False,
+            float32: bool = False) -> StudyResult | None:
+        """Build the case's model and run (or resume) the study (:func:`study`).
+
+        With `float32` the model is built in float64 (as `jaxgear.build` requires), then JAX
+        is switched to float32 and the model cast (:func:`as_float32`; docs/scale-out.md).
+        """
         from ._build import build
 
         model = build(self.case)
+        if float32:
+            model = as_float32(model)
         return study(model, self.parameters, n=self.n, store=self.store,
                      overloads_g=self.overloads_g, metrics=self.metrics, spectra=self.spectra,
                      chunk_size=self.chunk_size, method=self.method, seed=self.seed,
                      devices=self.devices, group_size=self.group_size, progress=progress,
                      **self.settings)
+
+
+def as_float32(model):
+    """Switch JAX to float32 and cast a built model's floating-point arrays to float32.
+
+    For measuring the float32 error only (docs/scale-out.md: not safe for the dynamic
+    metrics). `jaxgear.build` needs float64, so build first, then call this; it changes the
+    process-wide `jax_enable_x64` setting.
+
+    **Returns:** the model with float32 arrays (integer arrays cast to int32).
+    """
+    jax.config.update("jax_enable_x64", False)
+
+    def cast(x):
+        if not eqx.is_array(x):
+            return x
+        dt = jnp.float32 if jnp.issubdtype(x.dtype, jnp.floating) else (
+            jnp.int32 if jnp.issubdtype(x.dtype, jnp.integer) else x.dtype)
+        return jnp.asarray(np.asarray(x).astype(dt))
+
+    return jax.tree_util.tree_map(cast, model)
 
 
 def read_spec(path: str | os.PathLike) -> StudySpec:

@@ -14,6 +14,8 @@ differentiate").
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -134,6 +136,12 @@ class ReducedSubstructure(eqx.Module):
     @property
     def n_dof(self) -> int:
         return 6 * len(self.node_names) + self.n_modes
+
+    def with_modulus(self, E: float) -> ReducedSubstructure:
+        """This substructure with Young's modulus `E` (Pa, the one `K` was condensed at) as
+        its one stiffness parameter (`E = E_ref = E`; :attr:`stiffness` follows a `tree_at`
+        on `E`)."""
+        return dataclasses.replace(self, E=jnp.asarray(E, dtype=float), E_ref=float(E))
 
     @property
     def stiffness(self) -> Float[Array, "n n"]:

@@ -198,7 +198,8 @@ def sharded_map(
     per_dev = slots.size // (n_dev * group_size)
     host = jax.tree_util.tree_map(lambda x: np.asarray(x)[slots], dyn)
     sh_dyn, sh_static = eqx.partition(shared, eqx.is_array)
-    if jax.process_count() > 1:
+    multi = len({d.process_index for d in mesh.devices.reshape(-1)}) > 1
+    if multi:
         # from the full host copy each process places only its addressable shards
         part = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(_AXIS))
         repl = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
@@ -208,7 +209,7 @@ def sharded_map(
             lambda x: jax.make_array_from_callback(
                 x.shape, repl, functools.partial(_take, np.asarray(x))), sh_dyn)
     out = _sharded_run(fn, sh_dyn, sh_static, host, static, mesh, per_dev, group_size)
-    if jax.process_count() > 1:
+    if multi:
         from jax.experimental import multihost_utils
 
         out = multihost_utils.process_allgather(out, tiled=True)
@@ -260,11 +261,11 @@ def _sharded_run(fn, sh_dyn, sh_static, dyn, static, mesh, per_dev, group_size):
         return jax.tree_util.tree_map(lambda y: y.reshape(per_dev * group_size, *y.shape[2:]), out)
 
     if mesh.devices.size == 1:
-        # one device: no shard_map needed. (lineax's linear solves, used by the static
-        # equilibrium's root find, fail inside jax.shard_map with jax 0.10 / lineax 0.1.1: the
-        # vector's ShapeDtypeStruct carries the manual-axis sharding that the operator's lacks;
-        # see docs/scale-out.md, "Known limitations".)
+        # one device: no shard_map needed
         return local(sh_dyn, dyn)
+    # check_vma=False: the solve's while loops mix per-device and replicated values freely;
+    # the static equilibrium's linear solves inside use jaxgear._linsolve.ShardableLU (lineax's
+    # own fail inside shard_map with jax 0.10; docs/scale-out.md)
     return jax.shard_map(local, mesh=mesh, in_specs=(jax.sharding.PartitionSpec(), spec),
                          out_specs=spec, check_vma=False)(sh_dyn, dyn)
 
@@ -272,8 +273,9 @@ def _sharded_run(fn, sh_dyn, sh_static, dyn, static, mesh, per_dev, group_size):
 def _check_results(res: Response) -> None:
     import diffrax as dfx
 
-    codes = np.asarray(getattr(res.result, "_value", res.result)).reshape(-1)
-    bad = np.flatnonzero(codes != dfx.RESULTS.successful._value)
+    # the item's integer code is its one pytree leaf (no private attribute)
+    codes = np.asarray(jax.tree_util.tree_leaves(res.result)[0]).reshape(-1)
+    bad = np.flatnonzero(codes != np.asarray(jax.tree_util.tree_leaves(dfx.RESULTS.successful)[0]))
     if bad.size:
         raise RuntimeError(
             f"jaxgear.sweep: the time integration failed for case(s) {bad.tolist()} (step-size "

@@ -31,6 +31,36 @@ def pytest_unconfigure(config):
         shutil.rmtree(os.environ.get("JAXGEAR_CACHE", ""), ignore_errors=True)
 
 
+#: Resident-memory level (bytes) above which a test process drops JAX's compiled executables
+#: after a test module (`JAXGEAR_TEST_RSS_LIMIT_GB`, default 8). Two slow-tier workers died
+#: inside XLA in CI after ~30 min of accumulated compilations; clearing at module boundaries
+#: bounds that growth. Set high: each clearing costs the recompilation of the session
+#: fixtures' functions in the next module (at 3 GB it made the fast tier 1.7x slower).
+RSS_LIMIT = float(os.environ.get("JAXGEAR_TEST_RSS_LIMIT_GB", "8")) * 2**30
+
+
+def _rss() -> int:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _bound_memory():
+    """After each test module, clear JAX's caches when this process's RSS exceeds RSS_LIMIT."""
+    yield
+    if _rss() > RSS_LIMIT:
+        import gc
+
+        jax.clear_caches()
+        gc.collect()
+
+
 #: Casing mesh size of the coarse models, m (the built-in cases use 20 / 15 mm).
 COARSE_MESH = 0.04
 

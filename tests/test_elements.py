@@ -67,6 +67,12 @@ def coarse_case():
     return jg.load_case(DATA / "agb_coarse_reference_case.toml")
 
 
+@pytest.fixture(scope="module")
+def coarse_model(coarse_case):
+    """The built coarse case (linear bearings), built once for this file."""
+    return jg.build(coarse_case)
+
+
 def _cubic_case(case, k3):
     bs = tuple(CubicBearingSpec(name=b.name, shaft=b.shaft, shaft_node=b.shaft_node,
                                 casing_node=b.casing_node, k_radial=b.k_radial,
@@ -92,12 +98,12 @@ def cubic(coarse_case, tmp_path_factory):
 
 
 # ------------------------------------------------------------------------------------ tests
-def test_new_bearing_type_from_a_case_file(cubic, coarse_case):
+def test_new_bearing_type_from_a_case_file(cubic, coarse_model):
     path, model = cubic
     assert path.read_text().count('type = "cubic_test"') == 4
     assert all(isinstance(b, CubicBearing) for b in model.bearings)
     # with k3 = 0 it is the linear bearing: the same static equilibrium as the built-in case
-    lin = jg.build(coarse_case)
+    lin = coarse_model
     zero = eqx.tree_at(lambda m: [b.k3 for b in m.bearings], model,
                        [jnp.zeros(()) for _ in model.bearings])
     man = jg.LevelFlight(30 * jg.G0)
@@ -198,8 +204,8 @@ def test_rigid_ground_case_runs(rigid):
     assert abs(Fn / 43116.0 - 1.0) < 0.01  # the transmitted torque (experiments/README.md)
 
 
-def test_tree_at_on_speed_changes_the_whole_model(coarse_case):
-    model = jg.build(coarse_case)
+def test_tree_at_on_speed_changes_the_whole_model(coarse_model):
+    model = coarse_model
     w0 = float(model.speed)
     m2 = eqx.tree_at(lambda m: m.speed, model, jnp.asarray(1.1 * w0))
     np.testing.assert_allclose(float(m2.mesh.mesh.omega1), 1.1 * w0, rtol=1e-15)
@@ -231,8 +237,8 @@ class _Scale(eqx.Module):
 
 
 @pytest.mark.slow  # gradients of the statics at two times plus FD (~28 s)
-def test_profile_parameter_has_a_gradient(coarse_case):
-    model = jg.build(coarse_case)
+def test_profile_parameter_has_a_gradient(coarse_model):
+    model = coarse_model
 
     def bx(s0, t):
         man = jg.LevelFlight(20 * jg.G0, profile=_Scale(s0))
@@ -277,12 +283,12 @@ def test_result_message():
 
 
 @pytest.mark.slow  # a rebuild and an FD gradient (~22 s)
-def test_tree_at_on_E_equals_a_rebuild_and_has_a_gradient(coarse_case):
+def test_tree_at_on_E_equals_a_rebuild_and_has_a_gradient(coarse_case, coarse_model):
     """Young's modulus is stored once per material: a tree_at on the shafts' and the gear
     pair's E gives the model built from the case with those moduli (stiffness matrix, mesh
     stiffness and damping, static equilibrium), and its gradient matches a central
     difference."""
-    model = jg.build(coarse_case)
+    model = coarse_model
     f = 1.15
     c = coarse_case
 

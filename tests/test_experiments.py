@@ -153,6 +153,7 @@ def test_mesh_lines_at_mesh_frequency(overload):
         np.testing.assert_allclose(peak, f_m, atol=0.5 * (f[1] - f[0]), err_msg=name)
 
 
+@pytest.mark.slow  # the rig study end to end (~35 s on a quiet machine; the fast tier runs the AGB one)
 def test_rig_outputs_and_g_levels(rig):
     _, r, out = rig
     for n in ("summary.csv", "results.nc", "lines.csv", "table.md", "acceleration_time.png",
@@ -163,6 +164,7 @@ def test_rig_outputs_and_g_levels(rig):
     assert np.all(np.asarray(r["sweep"].responses.result._value) == 0)
 
 
+@pytest.mark.slow  # the rig study end to end (~35 s on a quiet machine; the fast tier runs the AGB one)
 def test_rig_accelerometer_lines_at_mesh_harmonics(rig):
     """The rig accelerometer (casing x acceleration) responds to the mesh: the 5 largest lines
     (local maxima) of its spectrum each lie within one frequency bin of a mesh harmonic
@@ -181,6 +183,7 @@ def test_rig_accelerometer_lines_at_mesh_harmonics(rig):
         assert np.all(np.abs(top - k * f_m) <= df), (i, top)
 
 
+@pytest.mark.slow  # the rig study end to end (~35 s on a quiet machine; the fast tier runs the AGB one)
 def test_rig_mean_mesh_force_equals_torque(rig):
     """Time-mean normal mesh force = T_in / (r_b1 cos β_b) within 1 % in every g case, with
     T_in = P / ω1 and the base radius and base helix angle in closed form from the case's gear
@@ -198,6 +201,7 @@ def test_rig_mean_mesh_force_equals_torque(rig):
     np.testing.assert_allclose(fn, t_in / (r_b1 * np.cos(beta_b)), rtol=0.01)
 
 
+@pytest.mark.slow  # the rig study end to end (~35 s on a quiet machine; the fast tier runs the AGB one)
 def test_rig_bearing_force_balance(rig):
     """On the arm, Σ F_b,x grows as Ω² (m R + Σ m x): the centrifugal d'Alembert load of the
     shafts (their x-offsets add the centripetal gradient). Checked on the increments from the

@@ -13,13 +13,13 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 #: notebooks run only in the slow tier (the sensitivity-and-design walkthrough differentiates
 #: and optimises through the full solve: minutes even with JAXGEAR_QUICK=1)
-SLOW = {"01_quickstart", "02_overload_sweep", "03_sensitivity_and_design"}
+SLOW = {"01_quickstart", "02_overload_sweep", "03_sensitivity_and_design", "04_shaft_design"}
 
 
 def test_all_notebooks_found():
     names = [p.name for p in NOTEBOOKS]
     assert names == ["01_quickstart.ipynb", "02_overload_sweep.ipynb",
-                     "03_sensitivity_and_design.ipynb"]
+                     "03_sensitivity_and_design.ipynb", "04_shaft_design.ipynb"]
 
 
 @pytest.mark.parametrize(

@@ -1,23 +1,30 @@
 """Regression: the summaries recorded before the model was made of composable parts
 (tests/data/, written by the code at 8e3cf2a) are reproduced.
 
-The short coarse-casing AGB runs (one simulate, a 3-case sweep) reproduced them to 1e-9
-relative when the refactor was made (the static equilibrium and the reduced operators bit for
-bit as before); since the case-file reader reads decimals exactly, a few inputs of the saved
-cases load one ulp away from the values they were recorded with, the adaptive controller takes
-a slightly different step sequence, and the fluctuation summaries move by its error (measured
-<= 3.1e-8): they assert 1e-7. The full-length runs (the 11-case AGB sweep over 0.07 s, the rig's arm
-speeds over 0.12 s at rtol 1e-5) reproduce them to the accuracy of the adaptive time
-stepping only: a last-bit difference in the compiled arithmetic (XLA fuses the restructured
-program differently) moves a step-size decision, after which the step sequence and the
-results differ by the solver's own error (AGB: the mean loads to ~2e-9, the peak-to-peak and
-RMS fluctuations to ~5e-5; rig: ~2e-4, its casing acceleration being accurate to ~1 % at its
-tolerance, benchmarks/README.md). Those two tests assert that level.
+**Inputs.** The cases are read from the saved TOML files, so a later change of the built-in
+case defaults does not move the reference. Where a default changed after the recording, the
+saved file states the old value explicitly: the tooth-stiffness bore, for which the old model
+used half the root radius as the gear-body inner radius, so `bore_diameter{1,2}_mm` is the
+root radius r_f of that code to the last bit (AGB 45.286623317542817 / 120.08532735217131 mm,
+rig 14.5 / 39.5 mm). An earlier version of these files pinned a bore 5e-8 off r_f, which moved
+the mesh stiffness by 8e-9 and hid the exactness below.
 
-The cases are read from the saved TOML files, so a later change of the built-in case
-defaults does not move the reference; where a default changed after the recording, the saved
-file states the old value explicitly (the tooth-stiffness bore: the old model used half the
-root radius as the gear-body inner radius, `bore_diameter{1,2}_mm = r_f` below).
+**Constant step: the equations are the same to round-off.** The two full-length sweeps (the
+11-case AGB overload sweep with the full casing and the case's duration, the rig's four arm
+speeds) were also recorded with the 8e3cf2a code at a CONSTANT step (`diffrax.ConstantStepSize`,
+the same Tsit5 solver, 1/N of the mesh period well inside the stability region;
+tests/data/record_constant_step_references.py records them and says how the step is chosen).
+With no step-size decisions every summary agrees to <= 7.6e-11 relative (AGB; rig 1.8e-11;
+means <= 5e-13; measured 2026-12-16): asserted at 1e-9. The short coarse AGB simulate agrees
+to 7.1e-11 with the adaptive controller too (its step sequence is unchanged): 1e-9.
+
+**Adaptive steps: the accuracy of the time stepping.** In the longer adaptive runs a last-bit
+difference in the compiled arithmetic (XLA fuses the restructured program differently) moves a
+step-size decision, after which the step sequence and the results differ by the solver's own
+error: the coarse 3-case sweep by <= 4.1e-8 (asserted 1e-7), the full AGB sweep's means by
+~3e-9 and its peak-to-peak and RMS fluctuations by ~2e-5 (asserted 1e-8 and 1e-4), the rig
+(rtol 1e-5, its casing acceleration accurate to ~1 % at that tolerance, benchmarks/README.md)
+by ~2e-4 (asserted 1e-3). Slow where the model is full size.
 """
 
 import json
@@ -53,10 +60,8 @@ def test_coarse_agb_simulate_matches_the_reference():
     res = jg.simulate(model, jg.LevelFlight(ref["accel_g"][0] * jg.G0),
                       duration=ref["duration"], transient=ref["transient"])
     s = jg.summarize(res)
-    # 1e-7, not 1e-9: after the case-file reader became exact-decimal (a few inputs of the saved
-    # case moved by one ulp) the adaptive controller takes a slightly different step sequence
-    # in this run, and the fluctuation summaries move by its error (measured <= 1.1e-8)
-    assert _mismatches(ref, {k: np.asarray(s[k])[None] for k in jg.SUMMARY_NAMES}, rtol=1e-7) == []
+    # measured 7.1e-11 (the same step sequence as the recording)
+    assert _mismatches(ref, {k: np.asarray(s[k])[None] for k in jg.SUMMARY_NAMES}, rtol=1e-9) == []
 
 
 @pytest.mark.slow
@@ -90,3 +95,31 @@ def test_rig_arm_speed_sweep_matches_the_reference():
     man = eqx.filter_vmap(lambda s: jg.RotatingBase(7.8, speed_rpm=s))(speeds)
     sw = jg.sweep(model, maneuvers=man, keep_responses=False)
     assert _mismatches(ref, sw.summary, rtol=1e-3) == []
+
+
+def _constant_step(name):
+    import diffrax as dfx
+
+    ref = json.loads((DATA / f"{name}_sweep_constant_step_reference.json").read_text())
+    model = jg.build(jg.load_case(DATA / ref["case"]))
+    assert model.n_modes == ref["n_modes"]  # the same Ritz basis size as the recording
+    kw = {"stepsize_controller": dfx.ConstantStepSize(), "dt0": ref["dt0"], "max_steps": 10**6,
+          "keep_responses": False}
+    return ref, model, kw
+
+
+@pytest.mark.slow
+def test_agb_overload_sweep_constant_step():
+    ref, model, kw = _constant_step("agb")
+    sw = jg.sweep(model, accel_g=jnp.asarray(ref["accel_g"]), **kw)
+    assert _mismatches(ref, sw.summary, rtol=1e-9) == []  # measured <= 7.6e-11
+
+
+@pytest.mark.slow
+def test_rig_arm_speed_sweep_constant_step():
+    import equinox as eqx
+
+    ref, model, kw = _constant_step("rig")
+    man = eqx.filter_vmap(lambda s: jg.RotatingBase(7.8, speed_rpm=s))(jnp.asarray(ref["speeds_rpm"]))
+    sw = jg.sweep(model, maneuvers=man, **kw)
+    assert _mismatches(ref, sw.summary, rtol=1e-9) == []  # measured <= 1.8e-11

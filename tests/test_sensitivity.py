@@ -195,6 +195,7 @@ def rig(rig_coarse):
     return rig_coarse[1]  # 40 mm casing, built once per session (conftest.py)
 
 
+@pytest.mark.slow  # a 40-case forward-mode sweep through contact loss (~25 s on a quiet machine)
 def test_gradient_smooth_across_contact_loss(rig):
     """Sweep the input torque of the lightly loaded rig finely through contact loss.
 

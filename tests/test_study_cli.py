@@ -122,3 +122,13 @@ def test_cli_study_runs_and_resumes(tmp_path, capsys):
     before = (tmp_path / "out.nc").read_bytes()
     assert _main(["study", str(f), "--quiet"]) == 0  # finished store: nothing recomputed
     assert (tmp_path / "out.nc").read_bytes() == before
+
+
+def test_cli_distributed_bad_environment_exits_2(tmp_path, capsys, monkeypatch):
+    f = tmp_path / "s.toml"
+    f.write_text(SPEC)
+    monkeypatch.setenv("JAX_NUM_PROCESSES", "two")
+    assert _main(["study", str(f), "--distributed", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "jaxgear: error: JAX_NUM_PROCESSES='two' must be an integer"
+    assert not (tmp_path / "out.nc").exists()

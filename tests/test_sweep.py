@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import jaxgear as jg
+from jaxgear.study import open_study
 
 SIM = {"duration": 0.005, "transient": 0.005, "sample_rate": 25600.0,
            "stepsize_controller": dfx.ConstantStepSize()}
@@ -58,6 +59,7 @@ def test_sweep_argument_errors(model):
 # adaptive step sequence per group, the error norm over the group's cases, so a case's result
 # depends on the group it is in); the slow test shards the gearbox sweep itself.
 
+import json
 import os
 import pathlib
 import socket
@@ -113,6 +115,29 @@ def test_sharded_groups_equal_single_device_groups(tmp_path):
             sharded_map(toy, batch, shared=shared, devices=5)
         except ValueError as e:
             print("ERR", e)
+        # an optimistix Newton root find (as the static equilibrium's) inside shard_map, with
+        # jaxgear's lineax LU (lineax's own fails there): equal to the unsharded lineax.LU
+        import lineax as lx, optimistix as optx
+        from jaxgear._linsolve import ShardableLU
+
+        def newton(shared, group, lin=ShardableLU()):
+            def res(q, args):
+                K, f = args
+                return K @ q + 1e3 * q**3 - f
+            def one(f):
+                sol = optx.root_find(res, optx.Newton(rtol=1e-12, atol=1e-12, linear_solver=lin),
+                                     jnp.zeros(3), args=(shared["K"], f), throw=False,
+                                     adjoint=optx.ImplicitAdjoint(linear_solver=lin))
+                return sol.value, sol.result._value
+            q, code = jax.vmap(one)(group["f"])
+            return {"q": q, "code": code}
+
+        K = jnp.array([[4.0, -1.0, 0.0], [-1.0, 3.0, -1.0], [0.0, -1.0, 2.0]])
+        fs = {"f": jnp.outer(jnp.linspace(-2.0, 3.0, 7), jnp.array([1.0, 0.5, -0.2]))}
+        sh = sharded_map(newton, fs, shared={"K": K}, devices=4, group_size=2)
+        ref = newton({"K": K}, fs, lin=lx.LU())
+        np.savez("newton.npz", q=sh["q"], code=sh["code"], ref=np.asarray(ref["q"]),
+                 res=np.asarray(jax.vmap(lambda q, f: K @ q + 1e3 * q**3 - f)(sh["q"], fs["f"])))
         from jaxgear.sweep import gearbox_group_size
         assert gearbox_group_size(2, None) == 1 and gearbox_group_size(1, 7) == 7
         try:
@@ -134,6 +159,11 @@ def test_sharded_groups_equal_single_device_groups(tmp_path):
     assert steps[0] < steps[-1]
     assert ("ERR devices=5: only 4 device(s) exist (cpu); on a CPU, force more with "
             "XLA_FLAGS=--xla_force_host_platform_device_count=N") in r.stdout
+    z = np.load(tmp_path / "newton.npz")
+    assert np.all(z["code"] == 0)
+    # the same LU calls; only differently batched products round differently
+    np.testing.assert_allclose(z["q"], z["ref"], rtol=1e-13, atol=1e-15)
+    assert np.max(np.abs(z["res"])) < 1e-10 and np.max(np.abs(z["q"])) > 0.05
     # several CPU devices in one process: gearbox groups of one case (batched LAPACK limit)
     assert "ERR group_size=4: with 2 CPU devices in one process" in r.stdout
 
@@ -144,7 +174,31 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+_STUDY = textwrap.dedent('''
+    import json
+    from jaxgear.sampling import Normal, Uniform
+    from jaxgear.study import FunctionModel, open_study, study
+
+    def lin(v, og):
+        y = 3.0 * v["a"] - v["b"] + 0.1 * og * v["a"] ** 2
+        return {"y": y, "z": jnp.where(v["a"] > 0.9, jnp.nan, y * og), "s": jnp.arange(4.0) * y}
+
+    LIN = FunctionModel(lin, parameters=("a", "b"), metrics=("y", "z"), spectra=("s",),
+                        frequencies=(0.0, 1.0, 2.0, 3.0), name="lin")
+    KW = dict(n=45, chunk_size=10, overloads_g=[-1.0, 2.0], spectra=["s"], seed=7)
+    DISTS = {"a": Uniform(0.0, 1.0), "b": Normal(0.0, 2.0)}
+''')
+
+
 def test_two_process_distributed_run_equals_single_process(tmp_path):
+    """Two local processes (`jax.distributed`, one CPU device each) against one process.
+
+    A batched ODE sharded across both processes' devices (`sharded_map`, gathered on every
+    process); and a chunked study (`jaxgear.study`) whose chunks are dealt to the processes,
+    gathered and written by process 0: a fresh store, and the resume of a store interrupted
+    after its first chunk by a single-process run, each equal (every variable and attribute)
+    to the single-process store; a store of another study is refused on both processes.
+    """
     host = textwrap.dedent('''
         import sys
         import jax
@@ -153,14 +207,34 @@ def test_two_process_distributed_run_equals_single_process(tmp_path):
             jax.config.update("jax_cpu_collectives_implementation", "gloo")
             jax.distributed.initialize(coordinator_address=f"127.0.0.1:{port}",
                                        num_processes=2, process_id=pid)
-    ''') + _TOY + textwrap.dedent('''
+    ''') + _TOY + _STUDY + textwrap.dedent('''
         if pid >= 0:
             assert jax.process_count() == 2 and len(jax.devices()) == 2
         out = sharded_map(toy, batch, shared=shared, devices=jax.devices(), group_size=4,
                           sort_key=batch["k"])
         if pid <= 0:  # gathered on process 0 (every process holds the full result)
             np.save(f"y{pid}.npy", out["y"])
-        if pid >= 0:
+        if pid < 0:  # the single-process reference, and a store interrupted after chunk 1
+            study(LIN, DISTS, store="single.nc", **KW)
+            def stop(info):
+                raise KeyboardInterrupt
+            try:
+                study(LIN, DISTS, store="part.nc", progress=stop, **KW)
+            except KeyboardInterrupt:
+                pass
+        else:
+            seen = []
+            res = study(LIN, DISTS, store="multi.nc", progress=lambda i: seen.append(i["chunk"]),
+                        **KW)
+            assert (res is None) == (pid == 1)
+            resumed = []
+            study(LIN, DISTS, store="part.nc", progress=lambda i: resumed.append(i["chunk"]), **KW)
+            try:
+                study(LIN, DISTS, store="multi.nc", **dict(KW, seed=8))
+            except ValueError as e:
+                print("ERR", e)
+            if pid == 0:
+                json.dump({"seen": seen, "resumed": resumed}, open("chunks.json", "w"))
             jax.distributed.shutdown()
     ''')
     script = tmp_path / "host.py"
@@ -168,19 +242,43 @@ def test_two_process_distributed_run_equals_single_process(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     env.pop("XLA_FLAGS", None)
     port = str(_free_port())
+    # the same work on one process with two devices (the same groups on each device) first
+    single = subprocess.run([sys.executable, str(script), "-1", port], cwd=tmp_path, timeout=600,
+                            env={**env, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"},
+                            capture_output=True, text=True, check=False)
+    assert single.returncode == 0, single.stderr[-3000:]
+    import h5netcdf
+
+    with h5netcdf.File(tmp_path / "part.nc", "r") as f:
+        assert list(np.asarray(f.variables["chunk_done"][...])) == [1, 0, 0, 0, 0]
     procs = [subprocess.Popen([sys.executable, str(script), str(i), port], cwd=tmp_path, env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for i in (0, 1)]
     outs = [p.communicate(timeout=600) for p in procs]
     for p, (_, err) in zip(procs, outs):
         assert p.returncode == 0, err[-3000:]
-    # the same study on one process with two devices (the same groups on each device)
-    single = subprocess.run([sys.executable, str(script), "-1", port], cwd=tmp_path, timeout=600,
-                            env={**env, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"},
-                            capture_output=True, text=True, check=False)
-    assert single.returncode == 0, single.stderr[-3000:]
     np.testing.assert_allclose(np.load(tmp_path / "y0.npy"), np.load(tmp_path / "y-1.npy"),
                                rtol=1e-13, atol=0)
+    # the study: 5 chunks over 2 processes (3 rounds), written by process 0 in chunk order;
+    # the resume computes the 4 missing chunks only
+    chunks = json.loads((tmp_path / "chunks.json").read_text())
+    assert chunks == {"seen": [1, 2, 3, 4, 5], "resumed": [2, 3, 4, 5]}
+    for name in ("multi.nc", "part.nc"):
+        _assert_same_store(tmp_path / "single.nc", tmp_path / name)
+    assert open_study(tmp_path / "single.nc").failed.size > 0  # failures recorded alike
+    for out, _ in outs:  # both processes refuse another study's store (checked on process 0)
+        assert "ERR study: store 'multi.nc' belongs to a different study" in out
+
+
+def _assert_same_store(p, q):
+    import h5netcdf
+
+    with h5netcdf.File(p, "r") as f, h5netcdf.File(q, "r") as g:
+        assert dict(f.attrs) == dict(g.attrs)
+        assert set(f.variables) == set(g.variables)
+        for k in f.variables:
+            np.testing.assert_array_equal(np.asarray(f.variables[k][...]),
+                                          np.asarray(g.variables[k][...]), err_msg=k)
 
 
 def test_sweep_device_errors(model):
@@ -190,12 +288,10 @@ def test_sweep_device_errors(model):
         jg.sweep(model, accel_g=jnp.array(ACCEL_G), group_size=0, **SIM)
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "known limitation (docs/scale-out.md): lineax 0.1.1 linear solves, used by the static "
-    "equilibrium's optimistix root find, fail inside jax.shard_map with jax 0.10 ('pytree does "
-    "not match out_structure'); strict, so the fix is noticed"))
+@pytest.mark.slow  # compiles the coarse gearbox sweep six ways (~4 min)
 def test_sharded_gearbox_sweep_equals_unsharded(tmp_path):
+    """The gearbox sweeps on 2 forced CPU devices (`jax.shard_map`, the static equilibrium's
+    Newton solves inside it) equal the single-device sweeps."""
     script = textwrap.dedent('''
         import dataclasses
         import jax

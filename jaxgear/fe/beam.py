@@ -36,6 +36,8 @@ ArrayIn = ArrayLike | Sequence[Any]
 
 __all__ = [
     "beam_gyroscopic",
+    "element_matrices",
+    "element_matrices_xp",
     "section_properties",
     "shear_coefficient",
     "timoshenko_beam",
@@ -93,9 +95,7 @@ def shear_coefficient(nu: Real, d_outer: Real, d_inner: Real = 0.0) -> float:
     κ, dimensionless.
     """
     _check_section(nu, d_outer, d_inner)
-    m2 = (d_inner / d_outer) ** 2
-    a = (1.0 + m2) ** 2
-    return float(6.0 * (1.0 + nu) * a / ((7.0 + 6.0 * nu) * a + (20.0 + 12.0 * nu) * m2))
+    return float(_cowper(nu, d_outer, d_inner))
 
 
 def section_properties(d_outer: ArrayIn, d_inner: ArrayIn = 0.0):
@@ -118,109 +118,120 @@ def section_properties(d_outer: ArrayIn, d_inner: ArrayIn = 0.0):
     return A, I, 2.0 * I
 
 
-def _shape_functions(L: np.ndarray, Phi: np.ndarray):
+def _cowper(nu, d_outer, d_inner):
+    """Cowper's κ of a hollow circle (:func:`shear_coefficient` without the checks); plain
+    arithmetic, so NumPy and JAX arrays alike (the JAX build, `jaxgear.fe.shaft_jax`, uses it)."""
+    m2 = (d_inner / d_outer) ** 2
+    a = (1.0 + m2) ** 2
+    return 6.0 * (1.0 + nu) * a / ((7.0 + 6.0 * nu) * a + (20.0 + 12.0 * nu) * m2)
+
+
+def _shape_functions(L, Phi, xp=np):
     """Interpolation rows at the Gauss points, for `ne` elements.
 
     Returns `N` (ne, nq, 6, 12): displacement/rotation fields ``ux uy uz θx θy θz`` from the
     12 element DOFs, and `B` (ne, nq, 6, 12): generalised strains ``uz', θx', θy', θz',
-    γxz, γyz``.
+    γxz, γyz``. `xp` is the array namespace (`numpy` at build time, `jax.numpy` for the
+    differentiable build): the entries are assembled without in-place writes, so the one
+    formula serves both.
     """
     ne, nq = L.shape[0], _XI.size
-    x = _XI[None, :]
+    x = xp.asarray(_XI)[None, :]
     Lq = L[:, None]
     c = 1.0 / (1.0 + Phi[:, None])
     P = Phi[:, None]
     # Planar Timoshenko functions for DOFs [w1, θ1, w2, θ2], θ = w' + (shear), ξ = z/L.
-    Nw = np.stack(
-        [
-            c * (2 * x**3 - 3 * x**2 - P * x + 1 + P),
-            c * Lq * (x**3 - (2 + P / 2) * x**2 + (1 + P / 2) * x),
-            c * (-2 * x**3 + 3 * x**2 + P * x),
-            c * Lq * (x**3 - (1 - P / 2) * x**2 - (P / 2) * x),
-        ],
-        axis=-1,
-    )
-    dNw = (
-        np.stack(
-            [
-                c * (6 * x**2 - 6 * x - P),
-                c * Lq * (3 * x**2 - (4 + P) * x + 1 + P / 2),
-                c * (-6 * x**2 + 6 * x + P),
-                c * Lq * (3 * x**2 - (2 - P) * x - P / 2),
-            ],
-            axis=-1,
-        )
-        / Lq[..., None]
-    )
-    Nt = np.stack(
-        [
-            c * 6 * (x**2 - x) / Lq,
-            c * (3 * x**2 - (4 + P) * x + 1 + P),
-            -c * 6 * (x**2 - x) / Lq,
-            c * (3 * x**2 - (2 - P) * x),
-        ],
-        axis=-1,
-    )
-    dNt = (
-        np.stack(
-            [
-                c * 6 * (2 * x - 1) / Lq,
-                c * (6 * x - 4 - P),
-                -c * 6 * (2 * x - 1) / Lq,
-                c * (6 * x - 2 + P),
-            ],
-            axis=-1,
-        )
-        / Lq[..., None]
-    )
-    one = np.ones((ne, nq))
-    Na = np.stack([one - x, one * x], axis=-1)  # linear, for uz and θz
-    dNa = np.stack([-one, one], axis=-1) / Lq[..., None]
+    Nw = [c * (2 * x**3 - 3 * x**2 - P * x + 1 + P),
+          c * Lq * (x**3 - (2 + P / 2) * x**2 + (1 + P / 2) * x),
+          c * (-2 * x**3 + 3 * x**2 + P * x),
+          c * Lq * (x**3 - (1 - P / 2) * x**2 - (P / 2) * x)]
+    dNw = [c * (6 * x**2 - 6 * x - P) / Lq,
+           c * Lq * (3 * x**2 - (4 + P) * x + 1 + P / 2) / Lq,
+           c * (-6 * x**2 + 6 * x + P) / Lq,
+           c * Lq * (3 * x**2 - (2 - P) * x - P / 2) / Lq]
+    Nt = [c * 6 * (x**2 - x) / Lq,
+          c * (3 * x**2 - (4 + P) * x + 1 + P),
+          -c * 6 * (x**2 - x) / Lq,
+          c * (3 * x**2 - (2 - P) * x)]
+    dNt = [c * 6 * (2 * x - 1) / Lq / Lq,
+           c * (6 * x - 4 - P) / Lq,
+           -c * 6 * (2 * x - 1) / Lq / Lq,
+           c * (6 * x - 2 + P) / Lq]
+    one = xp.ones((ne, nq))
+    Na = [one - x, one * x]  # linear, for uz and θz
+    dNa = [-one / Lq, one / Lq]
+    zero = xp.zeros((ne, nq))
+    N = [[zero] * 12 for _ in range(6)]
+    B = [[zero] * 12 for _ in range(6)]
+    xz = (0, 4, 6, 10)  # ux1 θy1 ux2 θy2: w = ux, θ = θy
+    yz = (1, 3, 7, 9)  # uy1 θx1 uy2 θx2: w = uy, θ = -θx
+    s = (1.0, -1.0, 1.0, -1.0)
+    for k in range(4):
+        N[0][xz[k]] = Nw[k]
+        N[4][xz[k]] = Nt[k]
+        N[1][yz[k]] = Nw[k] * s[k]
+        N[3][yz[k]] = -Nt[k] * s[k]
+        B[1][yz[k]] = -dNt[k] * s[k]  # θx'
+        B[2][xz[k]] = dNt[k]  # θy'
+        B[4][xz[k]] = dNw[k] - Nt[k]  # γxz = ux' - θy
+        B[5][yz[k]] = (dNw[k] - Nt[k]) * s[k]  # γyz = uy' + θx
+    for k, d in enumerate((2, 8)):
+        N[2][d] = Na[k]
+        B[0][d] = dNa[k]  # uz'
+    for k, d in enumerate((5, 11)):
+        N[5][d] = Na[k]
+        B[3][d] = dNa[k]  # θz'
 
-    xz = [0, 4, 6, 10]  # ux1 θy1 ux2 θy2: w = ux, θ = θy
-    yz = [1, 3, 7, 9]  # uy1 θx1 uy2 θx2: w = uy, θ = -θx
-    s = np.array([1.0, -1.0, 1.0, -1.0])
-    N = np.zeros((ne, nq, 6, 12))
-    B = np.zeros((ne, nq, 6, 12))
-    N[:, :, 0, xz] = Nw
-    N[:, :, 4, xz] = Nt
-    N[:, :, 1, yz] = Nw * s
-    N[:, :, 3, yz] = -Nt * s
-    N[:, :, 2, [2, 8]] = Na
-    N[:, :, 5, [5, 11]] = Na
-    B[:, :, 0, [2, 8]] = dNa  # uz'
-    B[:, :, 1, yz] = -dNt * s  # θx'
-    B[:, :, 2, xz] = dNt  # θy'
-    B[:, :, 3, [5, 11]] = dNa  # θz'
-    B[:, :, 4, xz] = dNw - Nt  # γxz = ux' - θy
-    B[:, :, 5, yz] = (dNw - Nt) * s  # γyz = uy' + θx
-    return N, B
+    def stack(T):
+        return xp.stack([xp.stack(row, axis=-1) for row in T], axis=-2)
+
+    return stack(N), stack(B)
 
 
-def _gyroscopic(N: np.ndarray, wq: np.ndarray, rhoJ: np.ndarray) -> np.ndarray:
-    Gx = np.einsum("eq,eqi,eqj->eij", wq * rhoJ[:, None], N[:, :, 3, :], N[:, :, 4, :])
-    return Gx - np.swapaxes(Gx, -1, -2)
+def _gyroscopic(N, wq, rhoJ, xp=np):
+    Gx = xp.einsum("eq,eqi,eqj->eij", wq * rhoJ[:, None], N[:, :, 3, :], N[:, :, 4, :])
+    return Gx - xp.swapaxes(Gx, -1, -2)
 
 
-def _element_matrices(L, E, nu, rho, d_outer, d_inner, kappa):
-    """Vectorised K, M, G (per unit spin) for `ne` elements; arrays of shape (ne,)."""
+def element_matrices_xp(xp, L, E, nu, rho, d_outer, d_inner, kappa):
+    """K, M, G of `ne` Timoshenko shaft elements in the array namespace `xp` (no checks).
+
+    The one implementation of the element formulas (:func:`timoshenko_beam`,
+    :func:`beam_gyroscopic`): :func:`element_matrices` calls it with NumPy after checking and
+    broadcasting its inputs, the differentiable shaft build (`jaxgear.fe.shaft_jax`) with
+    `jax.numpy`. `L`, `d_outer`, `d_inner`, `kappa` are `(ne,)` arrays of `xp`; `E`, `nu`,
+    `rho` scalars or `(ne,)` arrays.
+    """
+    A = 0.25 * xp.pi * (d_outer**2 - d_inner**2)
+    I = xp.pi / 64.0 * (d_outer**4 - d_inner**4)
+    J = 2.0 * I
+    Gm = E / (2.0 * (1.0 + nu))
+    Phi = 12.0 * E * I / (kappa * Gm * A * L**2)
+    N, B = _shape_functions(L, Phi, xp)
+    D = xp.stack([E * A, E * I, E * I, Gm * J, kappa * Gm * A, kappa * Gm * A], axis=-1)
+    mu = xp.stack([rho * A, rho * A, rho * A, rho * I, rho * I, rho * J], axis=-1)
+    wq = xp.asarray(_WQ)[None, :] * L[:, None]  # (ne, nq) quadrature weights in z
+    K = xp.einsum("eq,eqai,ea,eqaj->eij", wq, B, D, B)
+    M = xp.einsum("eq,eqai,ea,eqaj->eij", wq, N, mu, N)
+    G = _gyroscopic(N, wq, rho * J, xp)
+    K = 0.5 * (K + xp.swapaxes(K, -1, -2))
+    M = 0.5 * (M + xp.swapaxes(M, -1, -2))
+    return K, M, G
+
+
+def element_matrices(L, E, nu, rho, d_outer, d_inner, kappa):
+    """Vectorised K, M, G (per unit spin) of `ne` Timoshenko shaft elements (12×12 each).
+
+    **Arguments:** element length `L` (m), `E` (Pa), `nu`, `rho` (kg/m³), `d_outer`,
+    `d_inner` (m), shear coefficient `kappa`: arrays of shape `(ne,)` (or broadcastable).
+
+    **Returns:** `(K, M, G)`, each of shape `(ne, 12, 12)` (see :func:`timoshenko_beam`).
+    """
     L, E, nu, rho, do, di, kappa = (
         np.asarray(v, dtype=float)
         for v in np.broadcast_arrays(L, E, nu, rho, d_outer, d_inner, kappa)
     )
-    A, I, J = section_properties(do, di)
-    Gm = E / (2.0 * (1.0 + nu))
-    Phi = 12.0 * E * I / (kappa * Gm * A * L**2)
-    N, B = _shape_functions(L, Phi)
-    D = np.stack([E * A, E * I, E * I, Gm * J, kappa * Gm * A, kappa * Gm * A], axis=-1)
-    mu = np.stack([rho * A, rho * A, rho * A, rho * I, rho * I, rho * J], axis=-1)
-    wq = _WQ[None, :] * L[:, None]  # (ne, nq) quadrature weights in z
-    K = np.einsum("eq,eqai,ea,eqaj->eij", wq, B, D, B)
-    M = np.einsum("eq,eqai,ea,eqaj->eij", wq, N, mu, N)
-    G = _gyroscopic(N, wq, rho * J)
-    K = 0.5 * (K + np.swapaxes(K, -1, -2))
-    M = 0.5 * (M + np.swapaxes(M, -1, -2))
-    return K, M, G
+    return element_matrices_xp(np, L, E, nu, rho, do, di, kappa)
 
 
 def _validate(length, E, nu, rho, d_outer, d_inner, kappa):
@@ -268,7 +279,7 @@ def timoshenko_beam(
     _validate(length, E, nu, rho, d_outer, d_inner, kappa)
     if kappa is None:
         kappa = shear_coefficient(nu, d_outer, d_inner)
-    K, M, _ = _element_matrices([length], [E], [nu], [rho], [d_outer], [d_inner], [kappa])
+    K, M, _ = element_matrices([length], [E], [nu], [rho], [d_outer], [d_inner], [kappa])
     return K[0], M[0]
 
 
@@ -316,5 +327,8 @@ def beam_gyroscopic(
     _validate(length, E, nu, rho, d_outer, d_inner, kappa)
     if kappa is None:
         kappa = shear_coefficient(nu, d_outer, d_inner)
-    _, _, G = _element_matrices([length], [E], [nu], [rho], [d_outer], [d_inner], [kappa])
+    _, _, G = element_matrices([length], [E], [nu], [rho], [d_outer], [d_inner], [kappa])
     return G[0]
+
+
+_element_matrices = element_matrices  # the earlier (private) name, for code written against it

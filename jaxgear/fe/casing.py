@@ -441,6 +441,8 @@ def casing_superelement(
 
     **Returns:** a grounded :class:`~jaxgear.substructure.ReducedSubstructure` with one
     ``"bearing"`` node per bore (and the ``"measurement"`` node), or `None` for rigid ground.
+    A casing meshed from a material (box, mesh) carries its Young's modulus as its one
+    stiffness parameter (`ReducedSubstructure.with_modulus`); a matrix casing has none.
     """
     raise TypeError(
         f"no casing superelement builder for {type(spec).__name__}; register one with "
@@ -450,6 +452,7 @@ def casing_superelement(
 
 @casing_superelement.register(BoxCasing)
 def _box(spec: BoxCasing, *, bore_centers, bore_names, cache_dir=None):
+    # the casing material's modulus is the substructure's one stiffness parameter
     return build_box_casing(
         center=spec.center,
         size=spec.size,
@@ -465,7 +468,7 @@ def _box(spec: BoxCasing, *, bore_centers, bore_names, cache_dir=None):
         rho=spec.material.rho,
         mesh_size=spec.mesh_size,
         cache_dir=cache_dir,
-    )
+    ).with_modulus(spec.material.E)
 
 
 @casing_superelement.register(MeshCasing)
@@ -479,7 +482,7 @@ def _mesh(spec: MeshCasing, *, bore_centers, bore_names, cache_dir=None):
         nu=spec.material.nu,
         rho=spec.material.rho,
         cache_dir=cache_dir,
-    )
+    ).with_modulus(spec.material.E)
 
 
 @casing_superelement.register(MatrixCasing)

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse
 
 from ..substructure import NODE_KINDS, ReducedSubstructure
-from .beam import ArrayIn, Real, _element_matrices, shear_coefficient
+from .beam import ArrayIn, Real, element_matrices, shear_coefficient
 from .condense import craig_bampton, guyan, reduce_matrices, rigid_body_vectors
 
 __all__ = ["ShaftFE", "condense_shaft", "shaft_fe"]
@@ -204,7 +204,7 @@ def shaft_fe(
     d_i = np.array([segs[k][2] for k in seg_idx])
     kappa_seg = np.array([shear_coefficient(nu, s[1], s[2]) for s in segs])
     kappa = kappa_seg[seg_idx]
-    Ke, Me, Ge = _element_matrices(L_el, E, nu, rho, d_o, d_i, kappa)
+    Ke, Me, Ge = element_matrices(L_el, E, nu, rho, d_o, d_i, kappa)
 
     ne, n = L_el.size, 6 * z.size
     dofs = 6 * np.arange(ne)[:, None] + np.arange(12)[None, :]

@@ -380,6 +380,22 @@ class AbstractMeshStiffness(eqx.Module):
     def mean(self, da: ScalarLike) -> Scalar:
         """Mean of the mesh stiffness over one mesh cycle, N/m."""
 
+    def phase_table(self, n_points: int) -> Float[Array, "2 J N"] | None:
+        r"""Optional fast form for the solver: `None` (the default) or a table.
+
+        A model of the separable form $k_m(\phi, \Delta a) = \sum_j w_j(\Delta a)\,
+        g_j(\phi)$ may return $g_j$ and $\partial g_j/\partial\phi$ on `n_points` equally
+        spaced phases of one mesh cycle, shape `(2, J, n_points)`, N/m, together with
+        :meth:`phase_weights`; the run-time mesh force
+        (:class:`jaxgear.gear.runtime.RuntimeMesh`) then interpolates the table (cubic
+        Hermite) instead of calling the model. With `None` it calls the model.
+        """
+        return None
+
+    def phase_weights(self, da: ScalarLike) -> Float[Array, " J"]:
+        r"""The weights $w_j(\Delta a)$ of :meth:`phase_table` (only for a model that gives one)."""
+        raise NotImplementedError(f"{type(self).__name__} has no phase table")
+
 
 class AbstractTransmissionError(eqx.Module):
     """A static transmission error $e(t)$ along the flank normal, m (docs/gear-mesh.md)."""
@@ -650,6 +666,11 @@ class GearMesh(eqx.Module):
       element uses $k_m (E/E_{ref})$ and $c_m\sqrt{E/E_{ref}}$ ($c_m \propto \sqrt{\bar k_m}$):
       `E` is the one copy of the modulus, and a `tree_at` on it changes the stiffness, the
       damping and the contact stress together. `None`: the stiffness as given.
+    - `phase0`: the mesh phase at $t = 0$, mesh cycles (static, default 0): the stiffness and
+      contact-length cycles run at $\phi = z_1|\Omega_1|t/2\pi + \phi_0$. A gear train sets it
+      from the geometry of the meshes that share a gear (docs/gear-trains.md#mesh-phasing);
+      the TE harmonics carry their own phases (`error.phases`; the train's build shifts them
+      by $2\pi k\phi_0$ too).
     """
 
     geometry: GearPairGeometry
@@ -663,6 +684,7 @@ class GearMesh(eqx.Module):
     flank: int = eqx.field(static=True, default=1)
     E: Scalar | None = None
     E_ref: float | None = eqx.field(static=True, default=None)
+    phase0: float = eqx.field(static=True, default=0.0)
 
     def __check_init__(self):
         name = "GearMesh"
@@ -736,8 +758,8 @@ class GearMesh(eqx.Module):
         return self.geometry.z1 * self.f1
 
     def mesh_phase(self, t: ScalarLike) -> Scalar:
-        r"""Mesh phase $\phi = z_1|\Omega_1|t/2\pi$, mesh cycles, at time `t` (s) (docs/gear-mesh.md#time-varying-mesh-stiffness)."""
-        return self.f_m * _f(t)
+        r"""Mesh phase $\phi = z_1|\Omega_1|t/2\pi + \phi_0$, mesh cycles, at time `t` (s) (docs/gear-mesh.md#time-varying-mesh-stiffness)."""
+        return self.f_m * _f(t) + self.phase0
 
     # ---- geometry ----
 

@@ -16,7 +16,8 @@ reference force 3.7 µs, its VJP 13 µs; run-time force 1.5 µs, its VJP 1.9 µs
   functions when the solve is set up (so still differentiable in the geometry); with
   `n_cheb = 6` terms the fit error is at round-off level (these functions vary by ~1e-3 of
   themselves over the range; tested);
-- for the fitted run-time stiffness (`FourierMeshStiffness`), the phase series of each
+- for a stiffness model that gives a phase table (`AbstractMeshStiffness.phase_table`: the
+  fitted run-time stiffness `FourierMeshStiffness`), the phase series of each
   Chebyshev term tabulated on 2048 points per mesh period with its phase derivative and
   interpolated by cubic Hermite polynomials (a gather instead of cos/sin of ~50 harmonics at
   every call; interpolation error < 1e-10 of the stiffness, tested);
@@ -61,7 +62,6 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .geometry import backlash_change
 from .mesh import GearMesh
-from .stiffness import FourierMeshStiffness
 
 _K_TABLE_POINTS = 2048
 
@@ -150,21 +150,12 @@ class RuntimeMesh(eqx.Module):
         ])
         runout = jnp.stack([jnp.stack([bl.runout1, bl.runout2]), jnp.stack([w1, w2]),
                             jnp.stack([bl.runout1_phase, bl.runout2_phase])])
-        k_table = None
-        if isinstance(mesh.stiffness, FourierMeshStiffness):
-            # the phase series of each Chebyshev term, and its phase derivative, tabulated on
-            # N points per mesh period for cubic Hermite interpolation (error ~ (2πh/N)⁴/384 of
-            # harmonic h: < 1e-10 of the mean stiffness here; tested): one evaluation costs a
-            # gather instead of cos/sin of every harmonic
-            st = mesh.stiffness
-            n = _K_TABLE_POINTS
-            h = jnp.arange(1, st.a.shape[1] + 1, dtype=float)
-            ang = 2.0 * jnp.pi * h[:, None] * (jnp.arange(n) / n)[None, :]  # (H, N)
-            c, sn = jnp.cos(ang), jnp.sin(ang)
-            g = st.c0[:, None] + st.a @ c + st.b @ sn
-            w = 2.0 * jnp.pi * h[None, :]
-            gd = (st.b * w) @ c - (st.a * w) @ sn
-            k_table = jnp.stack([g, gd])
+        # a separable stiffness model (FourierMeshStiffness) gives the phase series of each
+        # term and its phase derivative tabulated on N points per mesh period, for cubic
+        # Hermite interpolation (error ~ (2πh/N)⁴/384 of harmonic h: < 1e-10 of the mean
+        # stiffness here; tested): one evaluation costs a gather instead of cos/sin of every
+        # harmonic. Other models return None and are called as they are.
+        k_table = mesh.stiffness.phase_table(_K_TABLE_POINTS)
         return cls(mesh=mesh, e_d=e_d, P=P, da_max=da_max, te=te_arr, runout=runout,
                    k_table=k_table)
 
@@ -204,7 +195,8 @@ def _module_stiffness(rt, phase, da):
 
 
 def _tabulated_stiffness(rt, phase, da):
-    """k_m(φ, Δa) and its phase mean from `k_table` (cubic Hermite in φ), FourierMeshStiffness."""
+    """k_m(φ, Δa) and its phase mean from `k_table` (cubic Hermite in φ; the stiffness model's
+    `phase_table` and `phase_weights`)."""
     st = rt.mesh.stiffness
     n = rt.k_table.shape[-1]
     u = (phase - jnp.floor(phase)) * n
@@ -216,9 +208,9 @@ def _tabulated_stiffness(rt, phase, da):
     t2, t3 = tau * tau, tau * tau * tau
     h00, h10, h01, h11 = 2 * t3 - 3 * t2 + 1.0, t3 - 2 * t2 + tau, 3 * t2 - 2 * t3, t3 - t2
     gi = h00 * a0[0] + h01 * a1[0] + (h10 * a0[1] + h11 * a1[1]) / n
-    T = st._cheb(da)
+    T = st.phase_weights(da)
     scale = rt.mesh.stiffness_scale
-    return (T @ gi) * scale, (T @ st.c0) * scale
+    return (T @ gi) * scale, st.mean(da) * scale
 
 
 def _evaluate(rt: RuntimeMesh, t, q, qd, ramp, partials: bool):

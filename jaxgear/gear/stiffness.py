@@ -694,8 +694,10 @@ class FourierMeshStiffness(AbstractMeshStiffness):
     right-hand side (measured, see benchmarks/); the fitted form is a few dense products.
     It is exactly 1-periodic and smooth in φ, smooth in Δa, and differentiable in both; the
     fit error is measured by :func:`fit_error` and tested. Material constants are baked into
-    the coefficients (differentiate the exact model for ∂k/∂E). `pairs` (slice contacts, for
-    the contact-line length) delegates to the exact model.
+    the coefficients (differentiate the exact model for ∂k/∂E; its material constants and
+    geometry are `exact.E1`, `exact.geom`, ...). `pairs` (slice contacts, for the contact-line
+    length) delegates to the exact model. It gives the solver its phase table
+    (:meth:`phase_table`, the phase series of each Chebyshev term).
 
     **Fields:** `exact` (the fitted model), `c0` `(J,)`, `a`, `b` `(J, H)` (N/m),
     `da_max` (m, static).
@@ -707,7 +709,8 @@ class FourierMeshStiffness(AbstractMeshStiffness):
     b: Float[Array, "J H"]
     da_max: float = eqx.field(static=True)
 
-    def _cheb(self, da):
+    def phase_weights(self, da: ScalarLike) -> Float[Array, " J"]:
+        r"""The Chebyshev terms $T_j(\Delta a/\Delta a_{max})$, j < J, at offset `da` (m)."""
         x = jnp.asarray(da, dtype=float) / self.da_max
         J = self.c0.shape[0]
         T = [jnp.ones_like(x), x]
@@ -716,22 +719,28 @@ class FourierMeshStiffness(AbstractMeshStiffness):
         return jnp.stack(T[:J])
 
     def __call__(self, phase: ScalarLike, da: ScalarLike = 0.0) -> RealScalar:
-        T = self._cheb(da)
+        T = self.phase_weights(da)
         h = jnp.arange(1, self.a.shape[1] + 1, dtype=float)
         ang = 2.0 * jnp.pi * h * jnp.asarray(phase, dtype=float)
         return T @ (self.c0 + self.a @ jnp.cos(ang) + self.b @ jnp.sin(ang))
 
     def mean(self, da: ScalarLike = 0.0) -> RealScalar:
-        return self._cheb(da) @ self.c0
+        return self.phase_weights(da) @ self.c0
+
+    def phase_table(self, n_points: int) -> Float[Array, "2 J N"]:
+        """The phase series of each Chebyshev term and its phase derivative on `n_points`
+        phases, `(2, J, n_points)`, N/m (see `AbstractMeshStiffness.phase_table`)."""
+        h = jnp.arange(1, self.a.shape[1] + 1, dtype=float)
+        ang = 2.0 * jnp.pi * h[:, None] * (jnp.arange(n_points) / n_points)[None, :]  # (H, N)
+        c, sn = jnp.cos(ang), jnp.sin(ang)
+        g = self.c0[:, None] + self.a @ c + self.b @ sn
+        w = 2.0 * jnp.pi * h[None, :]
+        gd = (self.b * w) @ c - (self.a * w) @ sn
+        return jnp.stack([g, gd])
 
     def pairs(self, phase: ScalarLike, da: ScalarLike = 0.0):
+        """The exact model's slice contacts (for the contact-line length)."""
         return self.exact.pairs(phase, da)
-
-    def __getattr__(self, name):
-        # material constants and geometry of the exact model (E1, nu1, geom, ...)
-        if name in ("E1", "nu1", "E2", "nu2", "geom"):
-            return getattr(self.exact, name)
-        raise AttributeError(name)
 
 
 def fit_fourier_stiffness(

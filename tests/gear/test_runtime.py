@@ -78,10 +78,16 @@ def _fns(mesh, t, ramp, da_max):
 def test_force_equals_reference(mesh):
     """Same generalised force as GearMesh.force, to 1e-10, in and out of contact."""
     gates = []
-    for t, q, qd, ramp in _states():
+
+    @jax.jit  # one compiled program for every state (op by op it costs ~10 s)
+    def both(t, q, qd, ramp):
         ref, new = _fns(mesh, t, ramp, 0.06 * 4.25e-3)
-        assert _rel(new(q, qd), ref(q, qd)) < 1e-10
-        gates.append(float(mesh.force(t, q, qd, ramp).gate))
+        return new(q, qd), ref(q, qd), mesh.force(t, q, qd, ramp).gate
+
+    for t, q, qd, ramp in _states():
+        a, b, gate = both(t, q, qd, ramp)
+        assert _rel(a, b) < 1e-10
+        gates.append(float(gate))
     # the states cover contact (gate ~ 1) and separation (gate ~ 0)
     assert max(gates) > 0.9 and min(gates) < 0.1
 
@@ -118,7 +124,7 @@ def test_parameter_derivatives_equal_reference(mesh, field):
         return RuntimeMesh.from_mesh(m, 0.06 * 4.25e-3).generalized_force(t, q, qd, ramp)
 
     for jac in (jax.jacfwd, jax.jacrev):
-        a, b = jac(new)(p0), jac(ref)(p0)
+        a, b = jax.jit(jac(new))(p0), jax.jit(jac(ref))(p0)  # compiled: op by op is slow
         assert float(np.max(np.abs(b))) > 0.0
         assert _rel(a, b) < 1e-8
 
@@ -129,16 +135,26 @@ def test_fit_error_and_range(mesh):
     from jaxgear.gear.runtime import _geometry
 
     da_max = 0.06 * 4.25e-3
-    rt = RuntimeMesh.from_mesh(mesh, da_max)
     das = jnp.linspace(-da_max, da_max, 41)
-    V, _, _, _, (bg, _, _) = jax.vmap(lambda d: _geometry(rt, d))(das)
-    V_ex = jax.vmap(mesh.projection)(das)
-    bg_ex = 0.5 * jax.vmap(lambda d: backlash_change(mesh.geometry, d))(das)
+
+    @jax.jit  # compiled once (op by op the fit and the series cost ~10 s)
+    def series(das):
+        rt = RuntimeMesh.from_mesh(mesh, da_max)
+        V, _, _, _, (bg, _, _) = jax.vmap(lambda d: _geometry(rt, d))(das)
+        dV = jax.vmap(lambda d: _geometry(rt, d)[1])(das)
+        return V, bg, dV
+
+    @jax.jit
+    def exact(das):
+        return (jax.vmap(mesh.projection)(das),
+                0.5 * jax.vmap(lambda d: backlash_change(mesh.geometry, d))(das),
+                jax.vmap(jax.jacfwd(mesh.projection))(das))
+
+    V, bg, dV = series(das)
+    V_ex, bg_ex, dV_ex = exact(das)
     assert _rel(V, V_ex) < 1e-13
     assert float(jnp.max(jnp.abs(bg - bg_ex))) < 1e-13 * da_max
     # derivatives of the series = derivatives of the exact functions
-    dV = jax.vmap(lambda d: _geometry(rt, d)[1])(das)
-    dV_ex = jax.vmap(jax.jacfwd(mesh.projection))(das)
     assert _rel(dV, dV_ex) < 1e-9
 
 

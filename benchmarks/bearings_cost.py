@@ -1,0 +1,111 @@
+"""Cost of four nonlinear rolling bearings against linear bearings, and the accuracy of the
+per-maneuver basis (docs/bearings.md#basis).
+
+Cases: the AGB with a 40 mm casing mesh, linear bearings (`agb`) and rolling bearings
+(`agb_rolling`: 6208 + NU208, NU210 + 6210). Measured (warm, best of `--repeat`, the runs of
+the two cases interleaved; the machine may be shared: say so when quoting):
+
+- wall time and solver steps of `simulate` at each overload; the ratio rolling / linear
+  (target ≤ 1.5x);
+- the per-maneuver basis: with the rolling bearings, summary metrics with (a) the build's
+  basis (reference linearisation), (b) `jaxgear.loaded_model` (basis from the tangent at the
+  loaded static state) and (c) every mode of the loaded system (the full-coordinate
+  reference: no modal truncation), and the relative errors of (a) and (b) against (c).
+
+Run: `python benchmarks/bearings_cost.py [--duration 0.01] [--overloads 0,30]`; prints
+Markdown tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+import jaxgear as jg
+from jaxgear._build import ritz_basis
+
+METRICS = ("bearing1_radial_mean", "bearing3_radial_mean", "bearing1_radial_p2p",
+           "center_distance_offset_mean", "dte_std", "mesh_force_normal_std",
+           "casing_accel_x_rms")
+
+
+def _coarse(case, mesh=0.04):
+    return dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=mesh))
+
+
+def _run(model, g, kw):
+    t0 = time.perf_counter()
+    res = jg.simulate(model, jg.LevelFlight(g * jg.G0), **kw)
+    jax.block_until_ready(res.q)
+    return time.perf_counter() - t0, res
+
+
+def _full_basis(model):
+    Phi, w = ritz_basis(model, 1e12)  # every mode of the (loaded) linear system
+    return eqx.tree_at(lambda m: (m.basis, m.basis_omega), model,
+                       (jnp.asarray(Phi), jnp.asarray(w)))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--duration", type=float, default=0.01)
+    ap.add_argument("--transient", type=float, default=0.005)
+    ap.add_argument("--overloads", default="0,30")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-full", action="store_true", help="skip the full-coordinate runs")
+    ap.add_argument("--cost-only", action="store_true", help="only the cost table")
+    a = ap.parse_args()
+    kw = {"duration": a.duration, "transient": a.transient}
+    gs = [float(v) for v in a.overloads.split(",")]
+    lin = jg.build(_coarse(jg.cases.agb()))
+    rol = jg.build(_coarse(jg.cases.agb_rolling()))
+    print(f"n_dof {lin.n_dof}; basis: linear {lin.n_modes}, rolling {rol.n_modes} vectors\n")
+    print("| overload g | linear s | rolling s | ratio | steps linear | steps rolling |")
+    print("|---|---|---|---|---|---|")
+    for g in gs:
+        _run(lin, g, kw), _run(rol, g, kw)  # compile
+        tl, tr = [], []
+        for _ in range(a.repeat):  # interleaved
+            t, rl = _run(lin, g, kw)
+            tl.append(t)
+            t, rr = _run(rol, g, kw)
+            tr.append(t)
+        print(f"| {g:g} | {min(tl):.3f} | {min(tr):.3f} | {min(tr) / min(tl):.2f} | "
+              f"{int(rl.num_steps)} | {int(rr.num_steps)} |")
+    if a.cost_only:
+        return
+    print("\nper-maneuver basis (rolling bearings): relative error against all modes\n")
+    print("| overload g | metric | full value | build basis | loaded basis |")
+    print("|---|---|---|---|---|")
+    for g in gs:
+        man = jg.LevelFlight(g * jg.G0)
+        loaded = jg.loaded_model(rol, man)
+        vals = {}
+        for name, m in (("build", rol), ("loaded", loaded)) + (
+                () if a.no_full else (("full", _full_basis(loaded)),)):
+            t0 = time.perf_counter()
+            res = jg.simulate(m, man, **kw)
+            s = jg.summarize(res)
+            vals[name] = {k: float(s[k]) for k in METRICS}
+            vals[name]["_t"] = time.perf_counter() - t0
+            vals[name]["_n"] = m.n_modes
+        ref = vals.get("full", vals["loaded"])
+        for k in METRICS:
+            e = [abs(vals[n][k] - ref[k]) / max(abs(ref[k]), 1e-300) for n in ("build", "loaded")]
+            print(f"| {g:g} | {k} | {ref[k]:.5g} | {e[0]:.2e} | {e[1]:.2e} |")
+        print(f"| {g:g} | (modes, wall s incl. compile) | "
+              + " | ".join(f"{vals[n]['_n']}, {vals[n]['_t']:.1f}" for n in vals) + " |")
+    _ = np
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,230 @@
+"""Periodic steady state against time integration, and a 200-speed sweep (docs/steady-state.md).
+
+    python benchmarks/steady_state.py single [--mesh-size-mm 20] [--out FILE]
+    python benchmarks/steady_state.py sweep  [--mesh-size-mm 20] [--speeds 200] [--out FILE]
+    python benchmarks/steady_state.py hb     [--out FILE]
+
+`single`: the `agb_linear` case without runouts (mesh-periodic) at its operating point. The
+reference is a tight steady state (adaptive period integration to 1e-10, Newton to 1e-9),
+which tests/test_steady.py checks against a long time integration. Compared with it on DTE RMS
+and the four bearing radial loads (mean and p2p; largest relative difference):
+
+- the steady state at default settings (`jg.steady_state(model)`: 64 fixed steps per mesh
+  period, chord iterations);
+- time integrations at the case's default accuracy (`jg.simulate`, rtol 1e-4) from the static
+  state, with the transient grown over `--transients` (whole mesh periods) until the difference
+  is below `--target` (default 1e-4): that shortest transient is "the time integration reaching
+  the same accuracy".
+
+Both are timed warm (compiled; the best of `--repeats` interleaved runs).
+
+`sweep`: `jg.speed_sweep` over `--speeds` speeds from 500 to 10 000 r/min (sweep up), timed
+warm (the same sweep run once first compiles every variant it needs: the fixed step count
+doubles at low speed).
+
+`hb`: shooting against an alternating-frequency/time harmonic balance (AFT-HB) on the
+single-DOF gear pair with backlash (`jg.steady.BacklashOscillator`), in contact and with
+contact loss: the amplitude error against a 4096-step shooting reference (started from a
+state settled by 400 periods of integration, so on the physical branch) for 64…512 fixed
+steps per period and for H = 8…64 harmonics (4H time samples per period; Newton from the
+reference's own Fourier coefficients × 1.001).
+
+Results are printed as JSON lines and appended to `--out` (default none).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np
+
+import jaxgear as jg
+from jaxgear.steady import without_runouts
+
+KEYS = ["dte_rms", *(f"bearing{i}_radial_mean" for i in range(1, 5)),
+        *(f"bearing{i}_radial_p2p" for i in range(1, 5))]
+
+
+def _model(mesh_mm: float):
+    case = jg.cases.agb_linear()
+    case = dataclasses.replace(case, casing=dataclasses.replace(case.casing,
+                                                                mesh_size=mesh_mm * 1e-3))
+    return without_runouts(jg.build(case))
+
+
+def _rel(a, b):
+    return max(abs(float(a[k]) - float(b[k])) / abs(float(b[k])) for k in KEYS)
+
+
+def _ti(model, man, tr):
+    f_m = model.f_mesh
+    return jg.simulate(model, man, transient=tr, duration=1 / f_m, sample_rate=64 * f_m,
+                       max_steps=10_000_000)
+
+
+def single(args):
+    model = _model(args.mesh_size_mm)
+    man = jg.LevelFlight()
+    tight = jg.steady_state(model, man, steps_per_mesh_period=None, method="newton", rtol=1e-9,
+                            atol=1e-9, ode_rtol=1e-10, ode_atol=1e-10)
+    ref = jg.summarize(tight.response)
+    ss = jg.steady_state(model, man)  # compile
+    err_ss = _rel(jg.summarize(ss.response), ref)
+    f_m = model.f_mesh
+    found, err_ti = None, None
+    for tr in args.transients:
+        tr = round(tr * f_m) / f_m
+        err = _rel(jg.summarize(_ti(model, man, tr)), ref)
+        print(json.dumps({"transient_s": tr, "rel_err": err}), flush=True)
+        if err <= args.target:
+            found, err_ti = tr, err
+            break
+    t_ss, t_ti = [], []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        s = jg.steady_state(model, man)
+        jax.block_until_ready(s.metrics)
+        t_ss.append(time.perf_counter() - t0)
+        if found is not None:
+            t0 = time.perf_counter()
+            r = _ti(model, man, found)
+            jax.block_until_ready(r.q)
+            t_ti.append(time.perf_counter() - t0)
+    return {"figure": "steady_vs_time_integration", "case": "agb_linear",
+            "mesh_size_mm": args.mesh_size_mm, "n_dof": model.n_dof, "n_modes": model.n_modes,
+            "f_mesh_Hz": f_m, "iterations": int(ss.orbit.newton_steps),
+            "jacobians": int(ss.orbit.jacobians),
+            "max_floquet_multiplier": float(np.max(np.abs(np.asarray(ss.orbit.multipliers)))),
+            "steady_rel_err": err_ss, "steady_s": min(t_ss), "transient_for_target_s": found,
+            "time_integration_rel_err": err_ti,
+            "time_integration_steps": int(r.num_steps) if found is not None else None,
+            "time_integration_s": min(t_ti) if t_ti else None,
+            "speedup": (min(t_ti) / min(t_ss)) if t_ti else None, "target_rel": args.target,
+            "cpus": os.cpu_count(), "load": os.getloadavg()[0]}
+
+
+def sweep(args):
+    model = _model(args.mesh_size_mm)
+    man = jg.LevelFlight()
+    kw = {"method": args.method, "predictor": args.predictor}
+    rpm = np.linspace(500.0, 10_000.0, args.speeds)
+    t0 = time.perf_counter()
+    jg.speed_sweep(model, rpm, man, **kw)  # compile every variant
+    t_compile = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sw = jg.speed_sweep(model, rpm, man, **kw)
+    dt = time.perf_counter() - t0
+    return {"figure": "speed_sweep", "case": "agb_linear", "mesh_size_mm": args.mesh_size_mm,
+            "speeds": args.speeds, "method": args.method, "predictor": args.predictor,
+            "n_dof": model.n_dof, "n_modes": model.n_modes,
+            "failures": [(round(r), w) for r, w in sw.failures],
+            "first_call_s": t_compile, "warm_s": dt, "per_speed_s": dt / args.speeds,
+            "converged": int(sw.converged.sum()), "jumped": int(sw.jumped.sum()),
+            "unstable": int((~sw.stable).sum()), "cpus": os.cpu_count(),
+            "load": os.getloadavg()[0]}
+
+
+def _osc_field(t, y, o):
+    return o.vector_field(t, y)
+
+
+def _hb_residual(c, o, H, N):
+    """AFT residual of ẍ + 2ζẋ + D(x) = F_m + F_a cos Ωt for x = a0 + Σ a_k cos kΩt + b_k sin kΩt:
+    D evaluated at N time samples, projected back on the harmonics."""
+    import jax.numpy as jnp
+
+    k = jnp.arange(1, H + 1, dtype=float)
+    th = 2 * jnp.pi * jnp.arange(N) / N
+    C, S = jnp.cos(jnp.outer(th, k)), jnp.sin(jnp.outer(th, k))
+    a0, a, b = c[0], c[1:H + 1], c[H + 1:]
+    w = o.omega
+    f = o.restoring(a0 + C @ a + S @ b)
+    fa, fb = 2 * C.T @ f / N, 2 * S.T @ f / N
+    ra = -(k * w) ** 2 * a + 2 * o.zeta * k * w * b + fa - o.f_amp * (k == 1)
+    rb = -(k * w) ** 2 * b - 2 * o.zeta * k * w * a + fb
+    return jnp.concatenate([(jnp.mean(f) - o.f_mean)[None], ra, rb])
+
+
+def hb(args):
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    from jaxgear.steady import BacklashOscillator, _fixed_steps, _osc_settle, periodic_orbit
+
+    base = {"zeta": 0.05, "b": 1.0, "eps": 0.01, "f_mean": 0.1}
+
+    def shoot(o, y, n):
+        orb = periodic_orbit(_osc_field, y, o, period=o.period, rtol=1e-12, atol=1e-12,
+                             fixed_steps=n)
+        return orb, _fixed_steps(_osc_field, orb.y0, o, 0.0, o.period, 4096, every=1)[:, 0]
+
+    def hb_solve(o, c0, H, iters=8):
+        def step(c, _):
+            r = _hb_residual(c, o, H, 4 * H)
+            return c - jnp.linalg.solve(jax.jacfwd(_hb_residual)(c, o, H, 4 * H), r), \
+                jnp.max(jnp.abs(r))
+        return jax.lax.scan(step, c0, None, length=iters)
+
+    def amp(x):
+        return 0.5 * float(np.max(x) - np.min(x))
+
+    rows = []
+    for w, fa, regime in ((0.7, 0.02, "contact"), (0.85, 0.02, "contact"),
+                          (0.8, 0.04, "contact loss"), (0.75, 0.04, "contact loss")):
+        o = BacklashOscillator(**base, f_amp=fa, omega=w)
+        y_set = _osc_settle(o, jnp.array([1.1, 0.0]), 400)
+        ref, xs = eqx.filter_jit(shoot)(o, y_set, 4096)
+        a_ref = amp(np.asarray(xs))
+        row = {"omega": w, "f_amp": fa, "regime": regime, "x_min": float(np.min(xs)),
+               "ref_converged": bool(ref.converged), "shooting": {}, "hb": {}}
+        for n in (64, 128, 256, 512):
+            orb, x = eqx.filter_jit(shoot)(o, ref.y0 * 1.001, n)
+            row["shooting"][n] = {"rel_err": abs(amp(np.asarray(x)) - a_ref) / a_ref,
+                                  "converged": bool(orb.converged)}
+        X = np.fft.rfft(np.asarray(xs)) / xs.shape[0]
+        for H in (8, 16, 32, 64):
+            c0 = jnp.asarray(np.concatenate([[X[0].real], 2 * X[1:H + 1].real,
+                                             -2 * X[1:H + 1].imag])) * 1.001
+            c, res = jax.jit(lambda o, c0, H=H: hb_solve(o, c0, H))(o, c0)
+            c = np.asarray(c)
+            k = np.arange(1, H + 1)
+            th = 2 * np.pi * np.arange(4096) / 4096
+            x = c[0] + np.cos(np.outer(th, k)) @ c[1:H + 1] + np.sin(np.outer(th, k)) @ c[H + 1:]
+            row["hb"][H] = {"rel_err": abs(amp(x) - a_ref) / a_ref,
+                            "final_residual": float(np.asarray(res)[-1])}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return {"figure": "shooting_vs_harmonic_balance", "rows": rows}
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("what", choices=("single", "sweep", "hb"))
+    p.add_argument("--mesh-size-mm", type=float, default=20.0)
+    p.add_argument("--speeds", type=int, default=200)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--target", type=float, default=1e-4)
+    p.add_argument("--transients", type=lambda s: [float(x) for x in s.split(",")],
+                   default=[0.025 * k for k in range(1, 41)])
+    p.add_argument("--method", choices=("newton", "chord"), default="chord")
+    p.add_argument("--predictor", choices=("secant", "previous"), default="secant")
+    p.add_argument("--out", default=None)
+    args = p.parse_args()
+    r = {"single": single, "sweep": sweep, "hb": hb}[args.what](args)
+    line = json.dumps(r)
+    print(line, flush=True)
+    if args.out:
+        with open(args.out, "a", encoding="utf-8") as fh:
+            fh.write(line + "\n")
+
+
+if __name__ == "__main__":
+    main()

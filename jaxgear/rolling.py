@@ -1,0 +1,654 @@
+r"""Rolling-element bearings: per-element Hertz contact with clearance (docs/bearings.md).
+
+A :class:`RollingBearing` is a nonlinear bearing of the element contract of
+`jaxgear.bearing` (``force(q, qdot, t)``, ``linearise(q0)``). Its load is the sum over the
+rolling elements at their angular positions (Harris & Kotzalas, *Rolling Bearing Analysis*;
+the 5-DOF form of Lim & Singh 1990). Element ``j`` of ``Z`` sits at
+
+$$ψ_j(t) = ψ_0 + 2πj/Z + ω_c t,\qquad ω_c = \tfrac{ω_s}{2}\Big(1 - \frac{D_w}{d_m}\cos α_0\Big)$$
+
+(kinematic cage speed, inner ring turning at the shaft speed ``ω_s``, outer ring fixed).
+With the relative journal displacement ``x = (u_x, u_y, u_z, θ_x, θ_y, θ_z)`` and ``R = d_m/2``:
+
+- radial approach ``δ_r,j = u_x cos ψ_j + u_y sin ψ_j − c_r`` (``c_r``: radial clearance,
+  half the diametral clearance; negative = preload), axial approach
+  ``δ_z,j = u_z + R(θ_x sin ψ_j − θ_y cos ψ_j)``;
+- **ball**: groove curvature centres ``A_0 = (f_i + f_o − 1) D_w`` apart, contact deflection
+  ``δ_j = √((A_0 sin α_0 + δ_z,j)² + (A_0 cos α_0 + δ_r,j)²) − A_0`` and loaded contact angle
+  ``tan α_j = (A_0 sin α_0 + δ_z,j)/(A_0 cos α_0 + δ_r,j)``; ``Q_j = K_n [δ_j]_+^{3/2}``;
+- **cylindrical roller**: ``n_s`` slices along the roller (tilt), slice approach
+  ``δ_jk = δ_r,j + z_k(θ_y cos ψ_j − θ_x sin ψ_j)``, ``q_jk = (K_n/n_s)[δ_jk]_+^{10/9}``. An NU
+  bearing (no flanges) carries no axial load; a flanged one (NUP) adds a two-sided axial
+  roller-end/flange contact per roller (an estimate: the line-contact law over a quarter of
+  the roller diameter, with the same clearance);
+- ``[·]_+`` is smoothed as the gear backlash is: ``ε softplus(δ/ε)`` (error ≤ ε ln 2);
+- the load is ``F_b = Σ_j Q_j ∂δ_j/∂x`` (the gradient of the contact energy, so the tangent
+  stiffness is symmetric), with ``∂δ_j/∂x = (cos α_j cos ψ_j, cos α_j sin ψ_j, sin α_j,
+  R sin α_j sin ψ_j, −R sin α_j cos ψ_j, 0)``;
+- **damping** (the choice documented in docs/bearings.md): each contact has a viscous
+  damper proportional to its own tangent stiffness, ``Q_d,j = β k_j δ̇_j``, with
+  ``k_j = ∂Q_j/∂δ_j`` and ``δ̇_j = ∂δ_j/∂x · ẋ``; so the bearing's damping matrix is
+  ``β`` times its tangent stiffness. ``β = 1e-5 s`` by default, inside the range
+  ``(0.25…2.5)·10⁻⁵ s`` that Krämer (*Dynamics of Rotors and Foundations*, 1993) gives for
+  rolling bearings.
+
+The 6×6 tangent stiffness is ``jax.jacfwd`` of the force (:meth:`RollingBearing.linearise`),
+never a hand formula. The contact constants follow from Hertz theory
+(:func:`hertz_point_constant`, :func:`line_contact_constant`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from .bearing import AbstractBearing
+from .gearbox import AbstractNonlinearElement
+
+__all__ = [
+    "RollingBearing",
+    "RollingBearingSet",
+    "ball_contact_constant",
+    "hertz_point_constant",
+    "hertz_point_stress",
+    "line_contact_constant",
+    "loaded_model",
+    "model_bearings",
+    "reference_linearisation",
+]
+
+_X_MIN = -400.0  # smoothed-ramp argument floor: keeps exp(x) ~ 1e-174 and every product after it
+# normal (an open contact far from touching, x < -690, made denormal numbers, ~100x slower on a CPU);
+# the load it leaves, ~K (1e-181 m)^n, is below 1e-180 N
+_TINY = 1e-200  # floor of the smoothed approach, m: keeps δ^(n−1) finite where contact is lost
+#: Palmgren's line-contact constant for steel, per roller–raceway contact (Harris &
+#: Kotzalas): Q = 8.06e4 L^{8/9} δ^{10/9} in N, mm; in SI 8.06e10 L^{8/9} δ^{10/9}
+_K_LINE_STEEL = 8.06e10
+_E_EFF_STEEL = 206e9 / (1.0 - 0.3**2)  # E/(1−ν²) of the steel Palmgren's constant is for
+
+
+def _curvatures(D, dm, f, alpha, inner: bool):
+    """Principal curvatures (ρ1x, ρ1y, ρ2x, ρ2y) of ball and raceway, 1/m (x: rolling)."""
+    g = D * jnp.cos(alpha) / dm
+    r1 = 2.0 / D
+    r2x = r1 * g / (1.0 - g) if inner else -r1 * g / (1.0 + g)
+    r2y = -1.0 / (f * D)
+    return r1, r1, r2x, r2y
+
+
+def _hertz_point(rho, E_eff):
+    r1x, r1y, r2x, r2y = rho
+    Rx = 1.0 / (r1x + r2x)
+    Ry = 1.0 / (r1y + r2y)
+    ratio = Ry / Rx  # >= 1 for a ball in a groove
+    # Hamrock & Brewe (1983) approximations of the ellipticity and the elliptic integrals
+    k = 1.0339 * ratio**0.6360
+    Ek = 1.0003 + 0.5968 / ratio
+    Fk = 1.5277 + 0.6023 * jnp.log(ratio)
+    R = Rx * Ry / (Rx + Ry)
+    return k, Ek, Fk, R
+
+
+def hertz_point_constant(
+    rho: tuple[Float[ArrayLike, ""], ...], E_eff: Float[ArrayLike, ""]
+) -> Float[Array, ""]:
+    r"""Hertz point-contact constant `K` of ``Q = K δ^{3/2}``, N/m^1.5.
+
+    $K = π k E' \sqrt{2 \mathcal{E} R / 9}\,/\,\mathcal{F}^{3/2}$ with the ellipticity `k`
+    and the elliptic integrals `ℰ`, `ℱ` from the Hamrock–Brewe approximations (Hamrock &
+    Dowson, *Ball Bearing Lubrication*, 1981; error about 1–3 %).
+
+    **Arguments:**
+
+    - `rho`: principal curvatures `(ρ1x, ρ1y, ρ2x, ρ2y)` of the two bodies, 1/m (x: the
+      direction of the smaller equivalent radius; concave negative).
+    - `E_eff`: `E' = 2/((1−ν₁²)/E₁ + (1−ν₂²)/E₂)`, Pa.
+
+    **Returns:** `K`, N/m^1.5.
+    """
+    k, Ek, Fk, R = _hertz_point(rho, E_eff)
+    return jnp.asarray(jnp.pi * k * E_eff * jnp.sqrt(2.0 * Ek * R / 9.0) / Fk**1.5)
+
+
+def hertz_point_stress(
+    Q: Float[ArrayLike, ...], rho: tuple[Float[ArrayLike, ""], ...], E_eff: Float[ArrayLike, ""]
+) -> Float[Array, ...]:
+    """Maximum Hertz contact pressure `3Q/(2πab)` of a point contact under load `Q` (N), Pa.
+
+    Semi-axes `a = (6k²ℰQR/(πE'))^{1/3}`, `b = (6ℰQR/(πkE'))^{1/3}` (Hamrock & Dowson).
+    """
+    k, Ek, _Fk, R = _hertz_point(rho, E_eff)
+    s = (6.0 * Ek * R / (jnp.pi * E_eff)) ** (1.0 / 3.0)
+    # a b = s² Q^{2/3} (k² / k)^{1/3} = s² k^{1/3} Q^{2/3}
+    return 3.0 * Q ** (1.0 / 3.0) / (2.0 * jnp.pi * s**2 * k ** (1.0 / 3.0))
+
+
+def ball_contact_constant(D, dm, f_i, f_o, alpha, E_eff) -> Float[Array, ""]:
+    """Load–deflection constant `K_n` of a ball between both raceways, N/m^1.5.
+
+    Inner and outer contact in series: `K_n = (K_i^{−2/3} + K_o^{−2/3})^{−3/2}`.
+    **Arguments:** ball diameter `D`, pitch diameter `dm` (m), osculations `f_i`, `f_o`,
+    contact angle `alpha` (rad), `E_eff` (Pa).
+    """
+    Ki = hertz_point_constant(_curvatures(D, dm, f_i, alpha, True), E_eff)
+    Ko = hertz_point_constant(_curvatures(D, dm, f_o, alpha, False), E_eff)
+    return jnp.asarray((Ki ** (-2.0 / 3.0) + Ko ** (-2.0 / 3.0)) ** -1.5)
+
+
+def line_contact_constant(L, E_eff) -> Float[Array, ""]:
+    """Load–deflection constant `K_n` of a roller of effective length `L` (m) between both
+    raceways, N/m^(10/9).
+
+    Palmgren's per-contact law `Q = 8.06·10⁴ L^{8/9} δ^{10/9}` (N, mm; Harris & Kotzalas),
+    scaled by `E'/E'_steel`; two equal contacts in series, `K_n = K_l / 2^{10/9}`.
+    """
+    Kl = _K_LINE_STEEL * (E_eff / _E_EFF_STEEL) * L ** (8.0 / 9.0)
+    return jnp.asarray(Kl / 2.0 ** (10.0 / 9.0))
+
+
+class RollingBearing(AbstractBearing):
+    """A rolling-element bearing with per-element Hertz contact (module docstring).
+
+    Built from a case by :class:`jaxgear.BallBearing` / :class:`jaxgear.RollerBearing`.
+    Geometry and material are JAX leaves (differentiable: clearance, sizes, ...); the element
+    count, the kind and the slices are static.
+
+    **Fields:**
+
+    - `kind`: ``"ball"`` or ``"roller"``; `n_elements` `Z`; `n_slices` (roller tilt slices);
+      `flanged` (roller: axial flange contact, NUP; False: NU, no axial load).
+    - `pitch_diameter` `d_m`, `element_diameter` `D_w`, `length` (roller effective length),
+      m; `clearance` radial clearance `c_r`, m (negative: preload); `contact_angle` `α_0`,
+      rad; `osculation_inner`, `osculation_outer` (ball).
+    - `E_eff`: `E/(1−ν²)` of the rings and elements, Pa; `smoothing` ε, m;
+      `damping_time` β, s; `cage_speed` ω_c, rad/s; `psi0`: angle of element 0 at t = 0, rad.
+    - `C`, `C0`: basic dynamic and static load ratings, N; `f0`: ISO 281 factor (ball).
+    - `shaft_speed`: the inner ring's speed, rad/s (the life in hours).
+    - `K_fold`, `C_fold`: the constant 6×6 linearisation the gearbox folds into its linear
+      operators (:meth:`fold_linearisation`): any constant split is exact, it sets the Ritz
+      basis and the Newton start (:func:`reference_linearisation`).
+    - `K_res`: a small residual stiffness diagonal (N/m, N·m/rad) in parallel with the
+      contacts: it holds the journal inside the clearance (physically the lubricant film,
+      seals and cage; by default 1e-4 of the reference linearisation's diagonal) and keeps
+      the static problem regular where every contact is open. 0 gives the pure contact model.
+    - `K_n`: the element's load–deflection constant, derived from the geometry and the
+      material (:meth:`contact_constant`) when the bearing is made, and stored so that a
+      solve does not recompute it at every step. After changing the geometry or `E_eff`
+      (e.g. with `eqx.tree_at`), call :meth:`with_geometry` to derive it again (and
+      differentiate through that call: a size parameter's gradient then includes `K_n`).
+    """
+
+    name: str = eqx.field(static=True)
+    shaft_dofs: tuple[int, ...] = eqx.field(static=True)
+    casing_dofs: tuple[int, ...] | None = eqx.field(static=True)
+    kind: str = eqx.field(static=True)
+    n_elements: int = eqx.field(static=True)
+    n_slices: int = eqx.field(static=True)
+    flanged: bool = eqx.field(static=True)
+    pitch_diameter: Float[Array, ""]
+    element_diameter: Float[Array, ""]
+    length: Float[Array, ""]
+    clearance: Float[Array, ""]
+    contact_angle: Float[Array, ""]
+    osculation_inner: Float[Array, ""]
+    osculation_outer: Float[Array, ""]
+    E_eff: Float[Array, ""]
+    smoothing: Float[Array, ""]
+    damping_time: Float[Array, ""]
+    cage_speed: Float[Array, ""]
+    psi0: Float[Array, ""]
+    C: Float[Array, ""]
+    C0: Float[Array, ""]
+    f0: Float[Array, ""]
+    shaft_speed: Float[Array, ""]
+    K_fold: Float[Array, "6 6"]
+    C_fold: Float[Array, "6 6"]
+    K_n: Float[Array, ""]
+    K_res: Float[Array, " 6"]
+
+    # ------------------------------------------------------------------------ geometry
+    @property
+    def exponent(self) -> float:
+        """Load–deflection exponent: 3/2 (ball, point contact), 10/9 (roller, line contact)."""
+        return 1.5 if self.kind == "ball" else 10.0 / 9.0
+
+    @property
+    def life_exponent(self) -> float:
+        """ISO 281 life exponent p: 3 (ball), 10/3 (roller)."""
+        return 3.0 if self.kind == "ball" else 10.0 / 3.0
+
+    @property
+    def A0(self) -> Float[Array, ""]:
+        """Distance of the groove curvature centres `(f_i + f_o − 1) D_w`, m (ball)."""
+        return (self.osculation_inner + self.osculation_outer - 1.0) * self.element_diameter
+
+    def contact_constant(self) -> Float[Array, ""]:
+        """`K_n` of one element between both raceways (N/m^1.5 ball, N/m^(10/9) roller)."""
+        if self.kind == "ball":
+            return ball_contact_constant(self.element_diameter, self.pitch_diameter,
+                                         self.osculation_inner, self.osculation_outer,
+                                         self.contact_angle, self.E_eff)
+        return line_contact_constant(self.length, self.E_eff)
+
+    def with_geometry(self) -> RollingBearing:
+        """This bearing with `K_n` derived again from its geometry and material."""
+        return eqx.tree_at(lambda b: b.K_n, self, self.contact_constant())
+
+    def angles(self, t: Float[ArrayLike, ""]) -> Float[Array, " Z"]:
+        """Angular positions `ψ_j(t)` of the elements, rad, shape `(Z,)`."""
+        j = jnp.arange(self.n_elements, dtype=float)
+        return self.psi0 + 2.0 * jnp.pi * j / self.n_elements + self.cage_speed * t
+
+    def cage_frequency_ratio(self) -> Float[Array, ""]:
+        """`ω_c / ω_s = (1 − D_w cos α_0 / d_m) / 2` (outer ring fixed)."""
+        return 0.5 * (1.0 - self.element_diameter * jnp.cos(self.contact_angle)
+                      / self.pitch_diameter)
+
+    def with_shaft_speed(self, omega: Float[ArrayLike, ""]) -> RollingBearing:
+        """This bearing on a shaft turning at `omega` (rad/s): sets the kinematic cage speed."""
+        omega = jnp.asarray(omega, dtype=float)
+        b = eqx.tree_at(lambda b: b.shaft_speed, self, omega)
+        return eqx.tree_at(lambda b: b.cage_speed, b, omega * self.cage_frequency_ratio())
+
+    # ------------------------------------------------------------------------ contacts
+    def contacts(self, q: Float[Array, " 6"], t: Float[ArrayLike, ""]):
+        """Approach `δ` (m), gradient `∂δ/∂x` (per unit of `q`), constant `K` of every contact.
+
+        **Returns:** `(δ, G, K)`, shapes `(N,)`, `(N, 6)`, `(N,)`; `N = Z` (ball),
+        `Z n_s` (+ `2Z` flange contacts, flanged roller), elements first.
+        """
+        psi = self.angles(t)
+        c, s = jnp.cos(psi), jnp.sin(psi)
+        R = 0.5 * self.pitch_diameter
+        ux, uy, uz, tx, ty = q[0], q[1], q[2], q[3], q[4]
+        dr = ux * c + uy * s - self.clearance
+        dz = uz + R * (tx * s - ty * c)
+        zero = jnp.zeros_like(c)
+        Kn = self.K_n
+        if self.kind == "ball":
+            A0 = self.A0
+            sz = A0 * jnp.sin(self.contact_angle) + dz
+            rr = A0 * jnp.cos(self.contact_angle) + dr
+            rho = jnp.sqrt(sz**2 + rr**2)
+            ca, sa = rr / rho, sz / rho
+            G = jnp.stack([ca * c, ca * s, sa, R * sa * s, -R * sa * c, zero], axis=-1)
+            return rho - A0, G, jnp.full(c.shape, Kn)
+        ns = self.n_slices
+        L = self.length
+        zk = (jnp.arange(ns, dtype=float) + 0.5) / ns * L - 0.5 * L  # (ns,)
+        d = dr[:, None] + zk[None, :] * (ty * c - tx * s)[:, None]  # (Z, ns)
+        one = jnp.ones((self.n_elements, ns))
+        G = jnp.stack([c[:, None] * one, s[:, None] * one, 0.0 * one,
+                       -zk[None, :] * s[:, None], zk[None, :] * c[:, None], 0.0 * one], axis=-1)
+        delta, G, K = d.reshape(-1), G.reshape(-1, 6), jnp.full(d.size, Kn / ns)
+        if self.flanged:
+            Kf = line_contact_constant(0.25 * self.element_diameter, self.E_eff)
+            Gz = jnp.stack([zero, zero, jnp.ones_like(c), R * s, -R * c, zero], axis=-1)
+            delta = jnp.concatenate([delta, dz - self.clearance, -dz - self.clearance])
+            G = jnp.concatenate([G, Gz, -Gz])
+            K = jnp.concatenate([K, jnp.full(2 * c.shape[0], Kf)])
+        return delta, G, K
+
+    def _contact_loads(self, delta, K):
+        return _smoothed_loads(delta, K, self.smoothing, self.exponent)
+
+    def force(self, q, qdot, t=0.0):
+        """Bearing load `F_b = Σ (Q_j + β k_j δ̇_j) ∂δ_j/∂x + K_res x` (N, N·m), shape `(6,)`.
+
+        Evaluated by the vectorised contact kernel (:class:`RollingBearingSet`, one bearing);
+        :meth:`contacts` is the same geometry written per contact (tests compare the two)."""
+        tab = _ContactTable.of((self,))
+        return tab.loads(q[None, :], qdot[None, :], t)[0] + self.K_res * q
+
+    def linearise(self, q0):
+        """Tangent stiffness and damping at `q0` (t = 0), by `jax.jacfwd` of :meth:`force`."""
+        z = jnp.zeros(6)
+        K = jax.jacfwd(lambda x: self.force(x, z, 0.0))(q0)
+        C = jax.jacfwd(lambda v: self.force(q0, v, 0.0))(z)
+        return K, C
+
+    def fold_linearisation(self):
+        """The constant `(K, C)` folded into the gearbox's linear operators (`K_fold`, `C_fold`)."""
+        return self.K_fold, self.C_fold
+
+    # ---------------------------------------------------------------------- post-processing
+    def element_loads(self, q: Float[Array, " 6"], t: Float[ArrayLike, ""] = 0.0
+                      ) -> Float[Array, " Z"]:
+        """Contact load `Q_j` of each rolling element, N, shape `(Z,)` (roller: over its slices;
+        flange contacts not included)."""
+        delta, _, K = self.contacts(q, t)
+        Q, _ = self._contact_loads(delta, K)
+        if self.kind == "ball":
+            return Q
+        return Q[: self.n_elements * self.n_slices].reshape(self.n_elements, self.n_slices).sum(1)
+
+    def contact_stress(self, q: Float[Array, " 6"], t: Float[ArrayLike, ""] = 0.0
+                       ) -> Float[Array, " N"]:
+        """Maximum Hertz pressure of each element's inner-ring contact (the more conformal-less,
+        higher-stressed one), Pa, shape `(Z,)` (roller: each slice, `(Z n_s,)`)."""
+        delta, _, K = self.contacts(q, t)
+        Q, _ = self._contact_loads(delta, K)
+        if self.kind == "ball":
+            rho = _curvatures(self.element_diameter, self.pitch_diameter, self.osculation_inner,
+                              self.contact_angle, True)
+            return hertz_point_stress(Q, rho, self.E_eff)
+        # line contact: p0 = √(q E'/(2π R)), q = slice load per length, R of roller–inner ring
+        qs = Q[: self.n_elements * self.n_slices] / (self.length / self.n_slices)
+        g = self.element_diameter / self.pitch_diameter
+        R = 0.5 * self.element_diameter * (1.0 - g)
+        return jnp.sqrt(qs * self.E_eff / (2.0 * jnp.pi * R))
+
+
+def _smoothed_loads(delta, K, eps, n: float):
+    """Contact load `Q = K δ_+^n` and tangent `k = dQ/dδ` with the smoothed ramp
+    `δ_+ = ε softplus(δ/ε)` (floored at 1e-200 m), elementwise.
+
+    The softplus and its derivative (the logistic function) share one `exp(−|x|)`, and the
+    power shares one `log` (ball, n = 3/2: one `sqrt`); the same values as
+    `ε jax.nn.softplus`, `jax.nn.sigmoid` and `**` to round-off."""
+    x = jnp.maximum(delta / eps, _X_MIN)
+    e = jnp.exp(-jnp.abs(x))
+    dp = jnp.maximum(eps * (jnp.maximum(x, 0.0) + jnp.log1p(e)), _TINY)
+    sig = jnp.where(x >= 0.0, 1.0, e) / (1.0 + e)
+    if n == 1.5:
+        r = jnp.sqrt(dp)
+        return K * dp * r, 1.5 * K * r * sig
+    p = jnp.exp((n - 1.0) * jnp.log(dp))
+    return K * dp * p, n * K * p * sig
+
+
+class _Group(eqx.Module):
+    """The point (ball) or the line (roller slice, flange) contacts of one or several bearings,
+    padded to one length per bearing (`(nb_g, N)` arrays; a pad has `K = 0`), for
+    :class:`_ContactTable`."""
+
+    cphi: Array  # cos, sin of the contact's element angle at t = 0, (nb_g, N)
+    sphi: Array
+    zk: Array  # slice position along the roller, m (0: ball, flange)
+    K: Array  # contact constant (0: pad)
+    a_r: Array  # line contact: δ = a_r r·x + a_z z·x − c_r; ball: the curvature-centre
+    a_z: Array  # offsets A0 cos α0, A0 sin α0
+    A0: Array  # ball: (f_i + f_o − 1) D_w (pad: 1)
+    R: Array  # per bearing (nb_g, 1): pitch radius d_m/2, m
+    clr: Array  # radial clearance, m
+    eps: Array  # smoothing, m
+    beta: Array  # damping time, s
+    index: tuple[int, ...] = eqx.field(static=True)  # the group's bearings in the table
+    exponent: float = eqx.field(static=True)
+
+    def loads(self, X, Xd, cw, sw):
+        """Loads (nb_g, 6) of this group's bearings for the relative motions `X`, `Xd`
+        (nb, 6) of every bearing of the table and the cage rotation `cos, sin(ω_c t)` (nb,)."""
+        idx = np.asarray(self.index)
+        X, Xd, cw, sw = X[idx], Xd[idx], cw[idx, None], sw[idx, None]
+        c = self.cphi * cw - self.sphi * sw
+        s = self.sphi * cw + self.cphi * sw
+        zk, R = self.zk, self.R
+
+        def rz(V):
+            col = lambda j: V[:, j:j + 1]
+            r = col(0) * c + col(1) * s + zk * (col(4) * c - col(3) * s)
+            return r, col(2) + R * (col(3) * s - col(4) * c)
+
+        rx, zx = rz(X)
+        rv, zv = rz(Xd)
+        if self.exponent == 1.5:  # ball: the contact angle follows the approach
+            sz = self.a_z + zx
+            rr = self.a_r + rx - self.clr
+            rho = jnp.sqrt(sz**2 + rr**2)
+            delta, ca, sa = rho - self.A0, rr / rho, sz / rho
+        else:
+            ca, sa = self.a_r, self.a_z
+            delta = ca * rx + sa * zx - self.clr
+        Q, k = _smoothed_loads(delta, self.K, self.eps, self.exponent)
+        w = Q + self.beta * k * (ca * rv + sa * zv)
+        wr, wz = w * ca, w * sa
+        # six reductions over the contacts (measured cheaper on the CPU than one product with
+        # a (N, 6) matrix, although each re-evaluates the contact loads)
+        cols = (wr * c, wr * s, wz, (wz * R - wr * zk) * s, (wr * zk - wz * R) * c)
+        F = [jnp.sum(v, axis=1) for v in cols]
+        return jnp.stack(F + [jnp.zeros_like(F[0])], axis=-1)
+
+
+class _ContactTable(eqx.Module):
+    """Every contact of a tuple of rolling bearings, as two groups (point and line contacts)
+    with per-contact constants: one vectorised evaluation for all bearings."""
+
+    groups: tuple[_Group, ...]
+    omega: Array  # cage speeds (nb,)
+    order: tuple[int, ...] = eqx.field(static=True)  # bearing i's row in the groups' output
+
+    @classmethod
+    def of(cls, bearings) -> _ContactTable:
+        per: dict[float, list] = {}
+        for i, b in enumerate(bearings):
+            Z = b.n_elements
+            phi = b.psi0 + 2.0 * jnp.pi * jnp.arange(Z, dtype=float) / Z
+            one = lambda v, n: jnp.broadcast_to(jnp.asarray(v, dtype=float), (n,))
+            rows = []  # (phi, zk, K, a_r, a_z, A0)
+            if b.kind == "ball":
+                A0 = b.A0
+                rows.append((phi, one(0.0, Z), one(b.K_n, Z), one(A0 * jnp.cos(b.contact_angle), Z),
+                             one(A0 * jnp.sin(b.contact_angle), Z), one(A0, Z)))
+            else:
+                ns, L = b.n_slices, b.length
+                zk = (jnp.arange(ns, dtype=float) + 0.5) / ns * L - 0.5 * L
+                n = Z * ns
+                rows.append((jnp.repeat(phi, ns), jnp.tile(zk, Z), one(b.K_n / ns, n), one(1.0, n),
+                             one(0.0, n), one(1.0, n)))
+                if b.flanged:
+                    Kf = line_contact_constant(0.25 * b.element_diameter, b.E_eff)
+                    for sgn in (1.0, -1.0):
+                        rows.append((phi, one(0.0, Z), one(Kf, Z), one(0.0, Z), one(sgn, Z),
+                                     one(1.0, Z)))
+            cat = [jnp.concatenate(v) for v in zip(*rows)]
+            per.setdefault(b.exponent, []).append((i, b, cat))
+        groups, order = [], []
+        for n_exp, items in per.items():
+            N = max(c[0].shape[0] for _, _, c in items)
+            pad = (0.0, 0.0, 0.0, 1.0, 0.0, 1.0)  # phi, zk, K = 0, a_r, a_z, A0
+            cols = [jnp.stack([jnp.pad(c[k], (0, N - c[k].shape[0]), constant_values=pad[k])
+                               for _, _, c in items]) for k in range(6)]
+            per_b = lambda f, items=items: jnp.stack(
+                [jnp.asarray(f(b), dtype=float) for _, b, _ in items])[:, None]
+            groups.append(_Group(cphi=jnp.cos(cols[0]), sphi=jnp.sin(cols[0]), zk=cols[1], K=cols[2],
+                                 a_r=cols[3], a_z=cols[4], A0=cols[5],
+                                 R=per_b(lambda b: 0.5 * b.pitch_diameter),
+                                 clr=per_b(lambda b: b.clearance), eps=per_b(lambda b: b.smoothing),
+                                 beta=per_b(lambda b: b.damping_time),
+                                 index=tuple(i for i, _, _ in items), exponent=n_exp))
+            order += [i for i, _, _ in items]
+        omega = jnp.stack([jnp.asarray(b.cage_speed, dtype=float) for b in bearings])
+        inv = tuple(int(j) for j in np.argsort(np.asarray(order)))
+        return cls(groups=tuple(groups), omega=omega, order=inv)
+
+    def loads(self, X, Xd, t):
+        """Contact loads of every bearing, (nb, 6), for relative motions `X`, `Xd` (nb, 6)."""
+        wt = self.omega * t
+        cw, sw = jnp.cos(wt), jnp.sin(wt)
+        F = jnp.concatenate([g.loads(X, Xd, cw, sw) for g in self.groups])
+        return F if len(self.groups) == 1 and self.order == tuple(range(F.shape[0])) \
+            else F[np.asarray(self.order)]
+
+
+class RollingBearingSet(AbstractNonlinearElement):
+    """Every rolling bearing of a model as one nonlinear element (the run-time form).
+
+    The force of each bearing minus its folded linearisation, like
+    `jaxgear.gearbox.BearingCoupling`, but all contacts of all bearings are evaluated in one
+    vectorised pass (:class:`_ContactTable`) with no matrix products (on the CPU each small
+    product costs more than the whole contact evaluation; benchmarks/README.md). The same
+    loads as the bearings' own `force` to round-off (tests/test_rolling_fast.py).
+
+    **Fields:** `table` (the contacts), `K0`, `C0` (the folded linearisations, (nb, 6, 6)),
+    `K_res` (nb, 6), `dofs` (every bearing's DOFs, in order), `journal`, `bore` (where each
+    bearing's journal and bore DOFs sit in `dofs`; bore −1: rigid ground).
+    """
+
+    table: _ContactTable
+    K0: Array
+    C0: Array
+    K_res: Array
+    dofs: tuple[int, ...] = eqx.field(static=True)
+    journal: tuple[int, ...] = eqx.field(static=True)
+    bore: tuple[int, ...] = eqx.field(static=True)
+
+    @classmethod
+    def of(cls, bearings) -> RollingBearingSet:
+        """The set of `bearings` (each a :class:`RollingBearing` on global DOFs)."""
+        dofs = tuple(d for b in bearings for d in b.dofs)
+        journal, bore, o = [], [], 0
+        for b in bearings:
+            journal.append(o)
+            bore.append(o + 6 if b.casing_dofs is not None else -1)
+            o += len(b.dofs)
+        lin = [b.fold_linearisation() for b in bearings]
+        return cls(table=_ContactTable.of(tuple(bearings)),
+                   K0=jnp.stack([k for k, _ in lin]), C0=jnp.stack([c for _, c in lin]),
+                   K_res=jnp.stack([b.K_res for b in bearings]), dofs=dofs,
+                   journal=tuple(journal), bore=tuple(bore))
+
+    def _rel(self, q):
+        return jnp.stack([q[j:j + 6] - (q[c:c + 6] if c >= 0 else 0.0)
+                          for j, c in zip(self.journal, self.bore)])
+
+    def _remainder(self, t, q, qdot):
+        X, Xd = self._rel(q), self._rel(qdot)
+        F = self.table.loads(X, Xd, t) + self.K_res * X
+        # elementwise products and sums (no matrix products: see the class docstring)
+        R = (F - jnp.sum(self.K0 * X[:, None, :], axis=-1)
+             - jnp.sum(self.C0 * Xd[:, None, :], axis=-1))
+        parts = []
+        for i, c in enumerate(self.bore):
+            parts.append(-R[i])
+            if c >= 0:
+                parts.append(R[i])
+        return jnp.concatenate(parts)
+
+    def generalized_force(self, t, q, qdot, ramp):
+        return self._remainder(t, q, qdot)
+
+    def static_force(self, q):
+        return self._remainder(0.0, q, jnp.zeros_like(q))
+
+
+def _shaft_index(model, b) -> int:
+    d = b.shaft_dofs[0]
+    for i, (s, o) in enumerate(zip(model.substructures, model.offsets)):
+        if o <= d < o + s.n_dof:
+            return i
+    raise ValueError(f"bearing {b.name!r}: journal DOF {d} is on no substructure")
+
+
+def model_bearings(model) -> tuple[AbstractBearing, ...]:
+    """`model.bearings`, every rolling bearing with its shaft and cage speed derived from the
+    model's one stored speed (`model.spin` of its shaft), so that `eqx.tree_at` on
+    `model.speed` reaches the cage (the varying-compliance frequency) and the lives in hours.
+    Other bearings are returned as they are."""
+    out = []
+    for b in model.bearings:
+        if isinstance(b, RollingBearing):
+            b = b.with_shaft_speed(model.spin[_shaft_index(model, b)])
+        out.append(b)
+    return tuple(out)
+
+
+@eqx.filter_jit
+def _linearise_many(b, states):
+    return jax.vmap(b.linearise)(states)
+
+
+def reference_linearisation(b: RollingBearing, load: float) -> tuple[np.ndarray, np.ndarray]:
+    """The direction-averaged linearisation of `b` under a reference load (what `K_fold` is).
+
+    The mean of the tangent stiffness (and damping) at six states: the journal displaced
+    along ±x, ±y (radially) and ±z (axially) by the clearance plus the deflection at which
+    the most loaded element carries `5 load / Z` (Stribeck's maximum element load under a
+    radial load `load`). The mean is symmetric in x and y, and positive for the directions
+    the bearing carries (an NU bearing has no axial stiffness: that entry stays 0).
+
+    **Arguments:**
+
+    - `b`: the bearing (its `K_fold` is not used).
+    - `load`: reference load, N.
+
+    **Returns:** `(K, C)`, 6×6 NumPy arrays.
+    """
+    Kn = float(b.K_n)
+    Z = b.n_elements
+    dload = (5.0 * load / Z / Kn) ** (1.0 / b.exponent)
+    cr = max(float(b.clearance), 0.0)
+    dr = cr + dload
+    if b.kind == "ball":
+        A0 = float(b.A0)
+        a0 = float(b.contact_angle)
+        # the axial approach at which every ball is deflected by dload (pure axial state):
+        # (A0 sin a0 + z)^2 + (A0 cos a0 - c_r)^2 = (A0 + dload)^2
+        s0, r0 = A0 * math.sin(a0), A0 * math.cos(a0) - float(b.clearance)
+        dz = math.sqrt(max((A0 + dload) ** 2 - r0**2, 0.0)) - s0
+    else:
+        dz = cr + dload
+    states = np.zeros((6, 6))
+    for row, (i, d) in enumerate(((0, dr), (0, -dr), (1, dr), (1, -dr), (2, dz), (2, -dz))):
+        states[row, i] = d
+    Ks, Cs = _linearise_many(b, jnp.asarray(states))
+    K = np.mean(np.asarray(Ks), axis=0)
+    C = np.mean(np.asarray(Cs), axis=0)
+    return 0.5 * (K + K.T), 0.5 * (C + C.T)
+
+
+def loaded_model(model, maneuver, *, n_modes: int | None = None):
+    """`model` linearised at its loaded static state under `maneuver` (the per-maneuver basis).
+
+    Every rolling bearing's folded linearisation (`K_fold`, `C_fold`) becomes its tangent at
+    the static equilibrium under `maneuver`, and the Ritz basis is rebuilt from that
+    stiffness (`jaxgear.ritz_basis`, the same rule as `jaxgear.build`). The physics is
+    unchanged (the split into folded and remainder parts is exact for any constant
+    linearisation); what changes is the basis, which now holds the modes of the loaded
+    bearings. Worth it where the bearings' stiffness under load differs much from the
+    reference linearisation: clearance, large overloads (docs/bearings.md#basis).
+
+    **Arguments:**
+
+    - `model`: the gearbox; `maneuver`: the maneuver whose static state is used.
+    - `n_modes`: keep exactly this many basis vectors (the lowest), e.g. the original
+      model's `n_modes`, so that models of several maneuvers stack for `vmap` (one
+      compilation); None: the basis rule's own count.
+
+    **Returns:** the new :class:`jaxgear.Gearbox`.
+    """
+    import jax.numpy as jnp
+
+    from ._build import ritz_basis
+    from .solve import static_equilibrium
+
+    q = static_equilibrium(model, maneuver)
+    z = jnp.zeros_like(q)
+    idx = [i for i, b in enumerate(model.bearings) if isinstance(b, RollingBearing)]
+    if not idx:
+        return model
+    lin = []
+    for i in idx:
+        b = model.bearings[i]
+        x, _ = b.relative(q, z)
+        K, C = _linearise_jit(b, x)
+        lin.append((0.5 * (K + K.T), 0.5 * (C + C.T)))
+    m = eqx.tree_at(lambda m: [m.bearings[i].K_fold for i in idx], model, [k for k, _ in lin])
+    m = eqx.tree_at(lambda m: [m.bearings[i].C_fold for i in idx], m, [c for _, c in lin])
+    Phi, w = ritz_basis(m, m.settings.cutoff_frequency)
+    if n_modes is not None:
+        if Phi.shape[1] < n_modes:
+            raise ValueError(f"loaded_model: n_modes = {n_modes} but the basis rule keeps only "
+                             f"{Phi.shape[1]} vectors; raise settings.cutoff_frequency")
+        Phi, w = Phi[:, :n_modes], w[:n_modes]
+    return eqx.tree_at(lambda m: (m.basis, m.basis_omega), m, (jnp.asarray(Phi), jnp.asarray(w)))
+
+
+@eqx.filter_jit
+def _linearise_jit(b, x):
+    return b.linearise(x)

@@ -1,0 +1,1055 @@
+r"""Periodic steady state by shooting, speed sweeps with continuation (docs/steady-state.md).
+
+**Method: shooting.** For a time-invariant maneuver the excitation of the gearbox (mesh
+stiffness, transmission error, runouts, a :class:`jaxgear.PeriodicLoad`) is periodic with a
+period $T$ (:func:`excitation_periods`): the mesh period $T_m = 1/f_m$ without runouts, or the
+shortest common period of the mesh, the shafts and the external load. The steady state is the
+fixed point of the one-period map $P$ of the reduced equations of `jaxgear.solve`
+($y = [η, \dot η]$ scaled as there, excitation fully on):
+
+$$r(y_0) = P(y_0) - y_0 = 0,$$
+
+solved by Newton / chord iterations with an LU solve of $\partial P/\partial y_0 - I$. The
+period map is 64 fixed Tsit5 steps per mesh period (a `lax.scan`; doubled at low speed for
+the explicit method's stability), the monodromy matrix $\partial P/\partial y_0$ is formed
+by forward-mode differentiation through it (all columns at once) and kept while the residual
+contracts (`method="chord"`, the default). The solution is differentiated by the implicit
+function theorem (`optimistix.internal.implicit_jvp`, the rule of
+`optimistix.ImplicitAdjoint`), in forward and reverse mode: gradients of steady-state metrics
+do not depend on the iterations. Shooting was chosen over harmonic balance by measurement
+(docs/steady-state.md#why-shooting): once the teeth separate a harmonic balance needs 16–32
+harmonics per mode for 1e-5…1e-7 (measured on the single-DOF pair), i.e. a dense Newton
+matrix of modes × (2H + 1) unknowns, while shooting's unknowns are the 2m states.
+
+**Stability.** The Floquet multipliers are the eigenvalues of the monodromy matrix
+$\partial P/\partial y_0$ (the last one formed, checked on its dominant eigenvectors against
+the solution, or formed anew there: :func:`periodic_orbit`); the orbit is stable when all have
+modulus < 1.
+
+**Speed sweeps** (:func:`speed_sweep`) update the speed with `eqx.tree_at(lambda m: m.speed,
+...)` (the mesh frequency, the input torque, the gyroscopic terms and the shaft orders follow
+it, nothing is rebuilt; only the fixed step count's doubling at low speed recompiles) and
+start each Newton solve from a secant predictor through the two previous solutions
+(continuation). When Newton fails, or lands on an unstable orbit
+(past a fold of the branch), the state is integrated over `settle_periods` periods from the
+previous solution and Newton is restarted from there: the sweep follows the physical jump,
+so sweeping up and down shows the hysteresis of a softening (contact-loss) resonance.
+
+Derivatives: forward mode (`jax.jvp`, `jax.jacfwd`) and, with fixed steps (the default),
+reverse mode (`jax.grad`) through :func:`steady_state` and :func:`periodic_orbit`; with
+adaptive steps (`steps_per_mesh_period=None`) forward mode only. The reduced equations are
+those of `jaxgear.solve` (its `_reduce`, one implementation) with the start-up ramp off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from fractions import Fraction
+from typing import Any, Literal
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from .bearing import bearing_load_components
+from .gearbox import Gearbox
+from .maneuver import AbstractManeuver, LevelFlight, PeriodicLoad, RotatingBase
+from .results import RESULTS
+from .solve import Response, UnrolledTsit5, _accel, _reduce, _vector_field
+from .units import RPM
+
+try:  # the implicit-function-theorem rule of optimistix.ImplicitAdjoint
+    from optimistix.internal import implicit_jvp
+except ImportError:  # pragma: no cover - older optimistix
+    from optimistix._ad import implicit_jvp
+
+__all__ = [
+    "BacklashOscillator",
+    "PeriodicOrbit",
+    "SpeedSweep",
+    "SteadyState",
+    "excitation_periods",
+    "periodic_orbit",
+    "speed_sweep",
+    "steady_metrics",
+    "steady_state",
+    "without_runouts",
+]
+
+_Q_SCALE = 1e-6  # the state scaling of jaxgear.solve (η / 1e-6)
+
+
+# ------------------------------------------------------------------- generic shooting
+
+
+class PeriodicOrbit(eqx.Module):
+    """A periodic solution of `dy/dt = f(t, y, args)` found by shooting.
+
+    **Fields:**
+
+    - `y0`: the state at `t0` on the orbit.
+    - `multipliers`: Floquet multipliers (eigenvalues of the monodromy matrix), complex,
+      sorted by decreasing modulus.
+    - `stable`: all multipliers inside the unit circle (bool array).
+    - `converged`: Newton converged and the state is finite (bool array).
+    - `residual`: max-norm of `P(y0) − y0` at the solution (state units).
+    - `newton_steps`: Newton (or chord) iterations used.
+    - `jacobians`: monodromy matrices formed (each one a period integration with `d`
+      tangent columns; the dominant cost).
+    """
+
+    y0: Array
+    multipliers: Array
+    stable: Array
+    converged: Array
+    residual: Array
+    newton_steps: Array
+    jacobians: Array | None = None
+
+
+class _Shooting(eqx.Module):
+    """Static settings of one shooting solve (periodic_orbit)."""
+
+    rtol: float
+    atol: float
+    ode_rtol: float
+    ode_atol: float
+    max_steps: int
+    newton_steps: int
+    fixed_steps: int | None
+    method: str
+    contraction: float
+    floquet_tol: float
+    t0: float
+
+
+def _fixed_steps(vector_field, y0, args, t0, period, n, every=None):
+    """`n` equal steps of the 5th-order Tsitouras method (the :class:`UnrolledTsit5` step)
+    over one period: a `lax.scan`, so differentiable in forward and reverse mode. Returns
+    the end state, or with `every` the states at steps 0, every, 2·every, ... (n/every)."""
+    term = dfx.ODETerm(vector_field)
+    solver = UnrolledTsit5()
+    h = period / n
+
+    def body(carry, k):
+        y, f = carry
+        t = t0 + k * h
+        y1, _, _, f1, _ = solver.step(term, t, t + h, y, args, f, False)
+        return (y1, f1), (y if every is not None else None)
+
+    (y, _), ys = jax.lax.scan(body, (y0, vector_field(t0, y0, args)), jnp.arange(float(n)))
+    return y if every is None else ys[::every]
+
+
+def _period_map(vector_field, y0, args, period, dtmax, cfg: _Shooting):
+    """One period from `cfg.t0`: fixed steps (`cfg.fixed_steps`) or adaptive (diffrax,
+    forward mode only). Returns the end state and whether the integration succeeded."""
+    if cfg.fixed_steps is not None:
+        y = _fixed_steps(vector_field, y0, args, cfg.t0, period, cfg.fixed_steps)
+        return y, jnp.all(jnp.isfinite(y))
+    controller = dfx.PIDController(rtol=cfg.ode_rtol, atol=cfg.ode_atol, pcoeff=0.3, icoeff=0.4,
+                                   dtmax=dtmax)
+    sol = dfx.diffeqsolve(dfx.ODETerm(vector_field), UnrolledTsit5(), cfg.t0, cfg.t0 + period,
+                          period / 64.0, y0, args=args, saveat=dfx.SaveAt(t1=True),
+                          stepsize_controller=controller, adjoint=dfx.ForwardMode(),
+                          max_steps=cfg.max_steps, throw=False)
+    return sol.ys[-1], sol.result == dfx.RESULTS.successful
+
+
+def _value_and_monodromy(vector_field, y, args, period, dtmax, cfg):
+    """P(y), the monodromy matrix ∂P/∂y (forward mode, all columns at once: `jax.jacfwd`),
+    and the integration's success."""
+    def f(z):
+        out = _period_map(vector_field, z, args, period, dtmax, cfg)
+        return out[0], out
+
+    J, (py, ok) = jax.jacfwd(f, has_aux=True)(y)
+    return py, J, ok
+
+
+def _shoot(inputs):
+    """The primal shooting solve (implicit_jvp's `fn_primal`): Newton / chord iterations on
+    r(y) = P(y) − y, the monodromy matrix reused while the residual contracts.
+
+    One loop whose every pass evaluates P at the current iterate — with the monodromy
+    matrix when one is due (the start, `"newton"`, slow contraction, or a final one for the
+    Floquet multipliers), so that the program holds a single copy of the Jacobian
+    integration (compile time)."""
+    vector_field, y_guess, args, period, dtmax, cfg = inputs
+    d = y_guess.shape[0]
+    eye = jnp.eye(d)
+
+    def pmap(z):
+        return _period_map(vector_field, z, args, period, dtmax, cfg)
+
+    def evaluate(y, J, yJ, nj, need_j):
+        def with_j(_):
+            p, Jn, ok = _value_and_monodromy(vector_field, y, args, period, dtmax, cfg)
+            return p, Jn, y, nj + 1, ok
+
+        def without(_):
+            p, ok = pmap(y)
+            return p, J, yJ, nj, ok
+
+        return jax.lax.cond(need_j, with_j, without, None)
+
+    def floquet_ok(y, J, yJ, scale):
+        # the last J serves if formed within the Newton tolerance of the solution, or if it
+        # acts on its dominant eigenvectors as J(y) does, to floquet_tol
+        def check(_):
+            mu, V = jnp.linalg.eig(J)
+            top = jnp.argsort(-jnp.abs(mu))[:min(6, d)]
+            W = jnp.concatenate([V[:, top].real, V[:, top].imag], axis=1)
+            W = W / jnp.maximum(jnp.linalg.norm(W, axis=0, keepdims=True), 1e-300)
+            tang = jax.vmap(lambda w: jax.jvp(lambda z: pmap(z)[0], (y,), (w,))[1], in_axes=1,
+                            out_axes=1)(W)
+            return jnp.max(jnp.linalg.norm(tang - J @ W, axis=0)) <= cfg.floquet_tol
+
+        near = jnp.max(jnp.abs(y - yJ)) <= scale
+        return jax.lax.cond(near, lambda _: jnp.asarray(True), check, None)
+
+    inf = jnp.asarray(jnp.inf)
+    # state: pass, y, the step that led to y, the residual before, J, where J was formed,
+    # Jacobians formed, integration ok, converged, J due, phase (0 Newton, 1 final J, 2 done,
+    # 3 iteration limit: at most `newton_steps` steps)
+    init = (jnp.asarray(0), y_guess, inf, inf, jnp.zeros((d, d)), y_guess, jnp.asarray(0),
+            jnp.asarray(True), jnp.asarray(False), jnp.asarray(True), jnp.asarray(0), inf)
+
+    def cond(c):
+        y, ok, phase = c[1], c[7], c[10]
+        return (phase < 2) & ok & jnp.all(jnp.isfinite(y))
+
+    def body(c):
+        k, y, dy_max, r_prev, J, yJ, nj, _, conv, need_j, phase, _ = c
+        p, J, yJ, nj, ok = evaluate(y, J, yJ, nj, need_j)
+        r = p - y
+        r_max = jnp.max(jnp.abs(r))
+        scale = cfg.atol + cfg.rtol * jnp.max(jnp.abs(y))
+        conv = (phase == 1) | ((dy_max <= scale) & (r_max <= scale))
+        fl = jax.lax.cond(conv & (phase == 0), lambda _: floquet_ok(y, J, yJ, scale),
+                          lambda _: jnp.asarray(True), None)
+        phase = jnp.where(conv, jnp.where(fl | (phase == 1), 2, 1), 0)
+        phase = jnp.where((phase == 0) & (k >= cfg.newton_steps), 3, phase)  # no steps left
+        dy = -jnp.linalg.solve(J - eye, r)
+        step = phase == 0
+        y_next = jnp.where(step, y + dy, y)
+        slow = r_max > cfg.contraction * r_prev
+        need_j = jnp.where(step, (cfg.method == "newton") | slow, phase == 1)
+        return (k + 1, y_next, jnp.where(step, jnp.max(jnp.abs(dy)), dy_max), r_max, J, yJ, nj,
+                ok, conv, need_j, phase, r_max)
+
+    k, y, _, _, J, _, nj, ok, conv, _, phase, rnorm = jax.lax.while_loop(cond, body, init)
+    conv = conv & (phase == 2) & ok & jnp.all(jnp.isfinite(y)) & jnp.all(jnp.isfinite(J))
+    return y, jax.lax.stop_gradient((J, conv, rnorm, k, nj))
+
+
+def _shoot_rewrite(root, aux, inputs):
+    """The residual whose root the solve is (implicit_jvp's `fn_rewrite`)."""
+    vector_field, _, args, period, dtmax, cfg = inputs
+    return _period_map(vector_field, root, args, period, dtmax, cfg)[0] - root
+
+
+def periodic_orbit(
+    vector_field: Callable,
+    y_guess: Float[ArrayLike, " d"],
+    args: Any,
+    *,
+    period: Float[ArrayLike, ""],
+    t0: float = 0.0,
+    rtol: float = 1e-8,
+    atol: float = 1e-8,
+    ode_rtol: float = 1e-9,
+    ode_atol: float = 1e-9,
+    dtmax: Float[ArrayLike, ""] | None = None,
+    max_steps: int = 16384,
+    newton_steps: int = 12,
+    fixed_steps: int | None = None,
+    method: Literal["newton", "chord"] = "newton",
+    contraction: float = 0.05,
+    floquet_tol: float = 1e-3,
+) -> PeriodicOrbit:
+    r"""A periodic orbit of `dy/dt = vector_field(t, y, args)` of period `period` by shooting.
+
+    Solves $r(y_0) = P(y_0) - y_0 = 0$, $P$ the integration from `t0` to `t0 + period` with
+    the 5th-order Tsitouras method — `fixed_steps` equal steps (a `lax.scan`: forward- and
+    reverse-mode differentiable), or adaptive steps to `ode_rtol`/`ode_atol` (forward mode
+    only) — by Newton's method from `y_guess`. The monodromy matrix $J = \partial P/\partial
+    y_0$ is formed by forward-mode differentiation through the period (all columns at once);
+    `method="newton"` forms it at every iteration, `"chord"` keeps it while the residual
+    falls by at least the factor `contraction` per iteration (a nearly linear system needs
+    one). Converged when the step and the residual are below `atol + rtol·max|y|`.
+
+    The Floquet multipliers are the eigenvalues of the last $J$ formed when it was formed
+    within the Newton tolerance of the solution, or when $J(y^*)$ applied to its six
+    dominant eigenvectors (real and imaginary parts, one `jvp` each) differs from it by at
+    most `floquet_tol` (a check on the multipliers that decide stability); otherwise $J$ is
+    formed anew at the solution.
+
+    Differentiable in `args` (`y_guess` has no influence) by the implicit function theorem
+    (`optimistix.internal.implicit_jvp`, as `optimistix.ImplicitAdjoint`): the tangent
+    solves $(J - I)\,\dot y = -\partial_{args} P\,\dot{args}$; reverse mode needs
+    `fixed_steps`.
+
+    **Arguments:**
+
+    - `vector_field`: `f(t, y, args)`, a pure JAX function (a global function).
+    - `y_guess`: starting state, shape `(d,)`.
+    - `args`: the pytree passed to `vector_field` (differentiable).
+    - `period`: T, in the units of t; `t0`: the start time (phase) of the orbit.
+    - `rtol`, `atol`: Newton tolerances; `ode_rtol`, `ode_atol`, `dtmax`, `max_steps`:
+      settings of an adaptive period integration; `fixed_steps`: equal steps per period.
+    - `newton_steps`: iteration limit; `method`, `contraction`, `floquet_tol`: above.
+
+    **Returns:** :class:`PeriodicOrbit` (never raises: see `converged`).
+    """
+    if method not in ("newton", "chord"):
+        raise ValueError(f"periodic_orbit: method={method!r}; expected 'newton' or 'chord'")
+    if fixed_steps is not None and not (isinstance(fixed_steps, int) and fixed_steps >= 1):
+        raise ValueError(f"periodic_orbit: fixed_steps={fixed_steps!r} must be an integer >= 1")
+    y_guess = jnp.asarray(y_guess, dtype=float)
+    period = jnp.asarray(period, dtype=float)
+    dtmax_ = period / 8.0 if dtmax is None else jnp.asarray(dtmax, dtype=float)
+    cfg = _Shooting(rtol=float(rtol), atol=float(atol), ode_rtol=float(ode_rtol),
+                    ode_atol=float(ode_atol), max_steps=int(max_steps),
+                    newton_steps=int(newton_steps), fixed_steps=fixed_steps, method=method,
+                    contraction=float(contraction), floquet_tol=float(floquet_tol),
+                    t0=float(t0))
+    inputs = (vector_field, jax.lax.stop_gradient(y_guess), args, period, dtmax_, cfg)
+    # (under the test suite's jaxtyping hook the functions are wrapped in closures;
+    # implicit_jvp wants the global functions themselves)
+    y, (J, conv, rnorm, k, nj) = implicit_jvp(getattr(_shoot, "__wrapped__", _shoot),
+                                              getattr(_shoot_rewrite, "__wrapped__",
+                                                      _shoot_rewrite),
+                                              inputs, frozenset(), lx.LU())
+    mult = jnp.linalg.eigvals(J)
+    mult = mult[jnp.argsort(-jnp.abs(mult))]
+    return PeriodicOrbit(y0=y, multipliers=mult, stable=jnp.max(jnp.abs(mult)) < 1.0,
+                         converged=conv, residual=rnorm, newton_steps=k, jacobians=nj)
+
+
+def _integrate(vector_field, y0, args, t0, t1, ode, ts=None):
+    """Plain adaptive integration (settling a state, or sampling an orbit at `ts`)."""
+    rtol, atol, dtmax, max_steps = ode
+    saveat = dfx.SaveAt(t1=True) if ts is None else dfx.SaveAt(ts=ts)
+    sol = dfx.diffeqsolve(dfx.ODETerm(vector_field), UnrolledTsit5(), t0, t1, dtmax / 8.0, y0,
+                          args=args, saveat=saveat,
+                          stepsize_controller=dfx.PIDController(rtol=rtol, atol=atol, pcoeff=0.3,
+                                                                icoeff=0.4, dtmax=dtmax),
+                          adjoint=dfx.ForwardMode(), max_steps=max_steps, throw=False)
+    return sol.ys, sol.result
+
+
+# ---------------------------------------------------------- the single-DOF backlash pair
+
+
+class BacklashOscillator(eqx.Module):
+    r"""A single-DOF gear pair with backlash: one mesh, rigid supports, a harmonic force.
+
+    The dimensionless equation of the relative displacement x along the line of action
+    (docs/steady-state.md#the-single-dof-gear-pair)
+
+    $$\ddot x + 2ζ\dot x + D_ε(x; b) = F_m + F_a \cos(Ω t),$$
+
+    with the smoothed dead zone of the mesh element, $D_ε(x; b) =
+    ε[\mathrm{softplus}((x - b)/ε) - \mathrm{softplus}((-x - b)/ε)]$ (docs/gear-mesh.md): unit
+    stiffness in contact, a gap of half width `b` between the flanks. Time is in units of
+    $1/ω_n$ and x in the length unit of `b`.
+
+    **Fields:** `zeta`, `b`, `eps`, `f_mean` ($F_m$), `f_amp` ($F_a$), `omega` (Ω).
+    """
+
+    zeta: Float[Array, ""]
+    b: Float[Array, ""]
+    eps: Float[Array, ""]
+    f_mean: Float[Array, ""]
+    f_amp: Float[Array, ""]
+    omega: Float[Array, ""]
+
+    def __init__(self, zeta=0.05, b=1.0, eps=0.01, f_mean=0.1, f_amp=0.02, omega=1.0):
+        for name, v in (("zeta", zeta), ("b", b), ("eps", eps), ("omega", omega)):
+            if not isinstance(v, jax.core.Tracer) and not (np.isfinite(v) and float(v) > 0):
+                raise ValueError(f"BacklashOscillator: {name}={v!r} must be finite and > 0")
+        self.zeta, self.b, self.eps = (jnp.asarray(v, dtype=float) for v in (zeta, b, eps))
+        self.f_mean, self.f_amp = jnp.asarray(f_mean, dtype=float), jnp.asarray(f_amp, dtype=float)
+        self.omega = jnp.asarray(omega, dtype=float)
+
+    def restoring(self, x):
+        """The smoothed dead zone $D_ε(x; b)$."""
+        e = self.eps
+        return e * (jax.nn.softplus((x - self.b) / e) - jax.nn.softplus((-x - self.b) / e))
+
+    def vector_field(self, t, y, args=None):
+        """`d[x, ẋ]/dt` at time `t`."""
+        x, v = y[0], y[1]
+        f = self.f_mean + self.f_amp * jnp.cos(self.omega * t)
+        return jnp.stack([v, f - 2.0 * self.zeta * v - self.restoring(x)])
+
+    @property
+    def period(self):
+        return 2.0 * jnp.pi / self.omega
+
+
+def _osc_field(t, y, osc):
+    return osc.vector_field(t, y)
+
+
+# --------------------------------------------------------------- the gearbox, reduced
+
+
+# The reduced equations are those of `jaxgear.solve` (one implementation: `_reduce`, its
+# right-hand side `_vector_field` and `_accel`), with the start-up ramp off (t_ramp = 0: the
+# excitation is fully on from t = 0). `args = (maneuver, reduced)`.
+
+
+def _system(model: Gearbox, maneuver: AbstractManeuver):
+    return _reduce(model, maneuver, 0.0)
+
+
+_gearbox_field = _vector_field
+
+
+# --------------------------------------------------------------------------- periods
+
+
+def without_runouts(model: Gearbox) -> Gearbox:
+    """`model` with the runouts of the transmission error and of the backlash set to zero
+    (the excitation is then periodic over one mesh period; docs/steady-state.md#periods)."""
+    gm = model.mesh.mesh
+    z = jnp.zeros(())
+    return eqx.tree_at(
+        lambda m: (m.mesh.mesh.error.runout1, m.mesh.mesh.error.runout2,
+                   m.mesh.mesh.backlash.runout1, m.mesh.mesh.backlash.runout2),
+        model, (z + 0.0 * gm.error.runout1, z + 0.0 * gm.error.runout2,
+                z + 0.0 * gm.backlash.runout1, z + 0.0 * gm.backlash.runout2))
+
+
+def _is_zero(x) -> bool:
+    if isinstance(x, jax.core.Tracer):
+        return False
+    return float(np.asarray(x)) == 0.0
+
+
+def _time_invariant(maneuver: AbstractManeuver) -> bool:
+    if isinstance(maneuver, PeriodicLoad):
+        return _time_invariant(maneuver.base)
+    if isinstance(maneuver, LevelFlight):
+        return maneuver.profile is None
+    return isinstance(maneuver, RotatingBase) or bool(maneuver.steady)
+
+
+def excitation_periods(model: Gearbox, maneuver: AbstractManeuver | None = None) -> int:
+    """The period of the excitation in mesh periods (docs/steady-state.md#periods).
+
+    1 without runouts; with a runout on shaft i the shaft period (z_i mesh periods) enters,
+    with a :class:`jaxgear.PeriodicLoad` of engine order k = p/q the load period
+    (z_1 q / p mesh periods); the result is their least common multiple (in whole mesh
+    periods).
+    """
+    z1, z2 = model.teeth
+    gm = model.mesh.mesh
+    n = 1
+    if not (_is_zero(gm.error.runout1) and _is_zero(gm.backlash.runout1)):
+        n = math.lcm(n, z1)
+    if not (_is_zero(gm.error.runout2) and _is_zero(gm.backlash.runout2)):
+        n = math.lcm(n, z2)
+    if maneuver is not None and isinstance(maneuver, PeriodicLoad):
+        k = Fraction(float(maneuver.order)).limit_denominator(1000)
+        # load period = z1 / k mesh periods = z1 q / p; the smallest N with N p / (z1 q) whole
+        n = math.lcm(n, (z1 * k.denominator) // math.gcd(k.numerator, z1 * k.denominator))
+    return n
+
+
+def _check_maneuver(maneuver: AbstractManeuver, where: str) -> None:
+    if not _time_invariant(maneuver):
+        raise ValueError(f"{where}: maneuver {type(maneuver).__name__} varies in time; a "
+                         "periodic steady state needs a time-invariant base motion "
+                         "(LevelFlight without profile, RotatingBase, or a PeriodicLoad on one)")
+
+
+# ------------------------------------------------------------------------- outputs
+
+
+def _sample(model, maneuver, s, y0, period, n_samples, ode, steps=None):
+    """Outputs of the orbit from y0 at n_samples equally spaced times over one period: with
+    `steps` (equal steps per period) the fixed-step integration of the shooting, at least
+    as many steps, a whole number per sample; otherwise adaptive (`ode`)."""
+    m = s.Phi.shape[1]
+    ts = period * jnp.arange(float(n_samples)) / n_samples
+    if steps is None:
+        ys, _ = _integrate(_gearbox_field, y0, (maneuver, s), 0.0,
+                           period * (1 - 0.5 / n_samples), ode, ts=ts)
+    else:
+        every = -(-steps // n_samples)
+        ys = _fixed_steps(_gearbox_field, y0, (maneuver, s), 0.0, period, every * n_samples,
+                          every=every)
+    eta = ys[:, :m] * _Q_SCALE
+    etad = ys[:, m:] * (_Q_SCALE * s.w_ref)
+    q = s.q_s[None, :] + eta @ s.Phi.T
+    qdot = etad @ s.Phi.T
+    etadd = jax.vmap(lambda t, e, ed: _accel(maneuver, s, t, e, ed))(ts, eta, etad)
+    if model.measurement_dofs is None:
+        accel = jnp.zeros((n_samples, 6))
+    else:
+        accel = etadd @ s.Phi[np.asarray(model.measurement_dofs), :].T
+    md = np.asarray(model.mesh_dofs)
+    mesh_out = jax.vmap(model.mesh.outputs)(ts, q[:, md], qdot[:, md])
+    loads = jnp.stack([jax.vmap(b.load)(q, qdot, ts) for b in model.bearings], axis=1)
+    return ts, q, qdot, accel, mesh_out, loads
+
+
+def steady_metrics(mesh: dict, bearing_loads: Float[Array, "T nb 6"],
+                   accel: Float[Array, "T 6"]) -> dict[str, Float[Array, ""]]:
+    r"""The speed-sweep metrics of one period of a steady state (docs/steady-state.md#outputs).
+
+    Over equally spaced samples of one period: `dte_rms`, `dte_std` (m),
+    `mesh_force_normal_mean` (N), `dynamic_factor` = max F_n / mean F_n (1),
+    `mesh_force_normal_min` (N; ≈ 0 when the teeth separate), `bearing{i}_radial_mean` and
+    `bearing{i}_radial_amp` = (max − min)/2 of the radial load (N) per bearing,
+    `casing_accel_x_rms` (m/s²).
+    """
+    out = {}
+    dte = mesh["dte"]
+    out["dte_rms"] = jnp.sqrt(jnp.mean(dte**2))
+    out["dte_std"] = jnp.std(dte)
+    fn = mesh["force_normal"]
+    out["mesh_force_normal_mean"] = jnp.mean(fn)
+    out["mesh_force_normal_min"] = jnp.min(fn)
+    out["dynamic_factor"] = jnp.max(fn) / jnp.mean(fn)
+    for i in range(bearing_loads.shape[1]):
+        r = bearing_load_components(bearing_loads[:, i, :])["radial"]
+        out[f"bearing{i + 1}_radial_mean"] = jnp.mean(r)
+        out[f"bearing{i + 1}_radial_amp"] = 0.5 * (jnp.max(r) - jnp.min(r))
+    out["casing_accel_x_rms"] = jnp.sqrt(jnp.mean(accel[:, 0] ** 2))
+    return out
+
+
+#: units of the :func:`steady_metrics` names (for tables); bearing names by prefix
+METRIC_UNITS = {"dte_rms": "m", "dte_std": "m", "mesh_force_normal_mean": "N",
+                "mesh_force_normal_min": "N", "dynamic_factor": "1", "casing_accel_x_rms": "m/s^2",
+                "radial_mean": "N", "radial_amp": "N"}
+
+
+class SteadyState(eqx.Module):
+    """A periodic steady state of the gearbox (docs/steady-state.md).
+
+    **Fields:**
+
+    - `orbit`: the :class:`PeriodicOrbit` (scaled reduced state at t = 0, Floquet
+      multipliers, stability, convergence).
+    - `response`: a :class:`jaxgear.Response` over one excitation period (equally spaced
+      samples, t in [0, T)); `jaxgear.summarize` applies (its `f_mesh` is that of the
+      model's current speed).
+    - `metrics`: :func:`steady_metrics` of the period.
+    - `period`: T, s; `n_mesh_periods`: T f_m (static).
+    - `initial_state`: `(q0, qdot0)` on the orbit at t = 0 in full coordinates (for
+      :func:`jaxgear.simulate`'s `initial_state`).
+    """
+
+    orbit: PeriodicOrbit
+    response: Response
+    metrics: dict
+    period: Array
+    initial_state: tuple
+    n_mesh_periods: int = eqx.field(static=True)
+
+    @property
+    def stable(self):
+        return self.orbit.stable
+
+    @property
+    def converged(self):
+        return self.orbit.converged
+
+
+@dataclasses.dataclass(frozen=True)
+class _Settings:
+    n_periods: int
+    samples_per_mesh_period: int
+    rtol: float
+    atol: float
+    ode_rtol: float
+    ode_atol: float
+    newton_steps: int
+    max_steps: int
+    method: str = "chord"
+    steps: int | None = None  # equal steps per excitation period (None: adaptive)
+
+
+#: the largest h·ω_max of the fixed-step period map (Tsit5 is stable to ≈ 3.3 on the
+#: imaginary axis: 32 steps per AGB mesh period, h·ω_max = 3.26, diverged; 48, 2.17, did not)
+_H_OMEGA_MAX = 2.5
+
+
+def _steps(model, n_periods, steps_per_mesh_period):
+    """Equal steps per excitation period: `steps_per_mesh_period` per mesh period, doubled
+    until h·ω_max ≤ _H_OMEGA_MAX (ω_max: the highest retained mode), so that the explicit
+    method stays stable at low speed (few compilations over a sweep)."""
+    if steps_per_mesh_period is None:
+        return None
+    try:
+        w_max = float(jnp.max(model.basis_omega))
+        f_m = float(model.mesh.mesh.f_m)
+    except (TypeError, jax.errors.ConcretizationTypeError):
+        w_max, f_m = 0.0, model.f_mesh
+    n = steps_per_mesh_period
+    while w_max / (f_m * n) > _H_OMEGA_MAX:
+        n *= 2
+    return n * n_periods
+
+
+def _ode(period, n_periods, st: _Settings):
+    return (st.ode_rtol, st.ode_atol, period / (8.0 * n_periods), st.max_steps)
+
+
+def _solve(model, maneuver, y_guess, st: _Settings):
+    s = _system(model, maneuver)
+    f_m = model.mesh.mesh.f_m
+    period = st.n_periods / f_m
+    ode = _ode(period, st.n_periods, st)
+    orbit = periodic_orbit(_gearbox_field, y_guess, (maneuver, s), period=period, rtol=st.rtol,
+                           atol=st.atol, ode_rtol=st.ode_rtol, ode_atol=st.ode_atol,
+                           dtmax=ode[2], max_steps=st.max_steps, newton_steps=st.newton_steps,
+                           method=st.method, fixed_steps=st.steps)
+    orbit = eqx.tree_at(lambda o: o.converged, orbit, orbit.converged & s.valid)
+    return s, period, ode, orbit
+
+
+def _settle(model, maneuver, y, n, st: _Settings):
+    """Integrate `n` excitation periods from y (the fallback of the continuation)."""
+    s = _system(model, maneuver)
+    period = st.n_periods / model.mesh.mesh.f_m
+    ys, _ = _integrate(_gearbox_field, y, (maneuver, s), 0.0, n * period,
+                       _ode(period, st.n_periods, st))
+    return ys[-1]
+
+
+@eqx.filter_jit
+def _steady_core(model, maneuver, y_guess, st: _Settings):
+    s, period, ode, orbit = _solve(model, maneuver, y_guess, st)
+    n_s = st.samples_per_mesh_period * st.n_periods
+    ts, q, qdot, accel, mesh_out, loads = _sample(model, maneuver, s, orbit.y0, period, n_s, ode,
+                                                  st.steps)
+    return s, period, orbit, (ts, q, qdot, accel, mesh_out, loads)
+
+
+def _settings(model, maneuver, runouts, max_periods, samples_per_mesh_period, rtol, atol,
+              ode_rtol, ode_atol, newton_steps, max_steps, where, method="chord",
+              steps_per_mesh_period=64):
+    if runouts not in ("keep", "drop"):
+        raise ValueError(f"{where}: runouts={runouts!r}; expected 'keep' or 'drop'")
+    _check_maneuver(maneuver, where)
+    if runouts == "drop":
+        model = without_runouts(model)
+    n = excitation_periods(model, maneuver)
+    if n > max_periods:
+        raise ValueError(
+            f"{where}: the excitation repeats only after {n} mesh periods (runouts on both "
+            f"shafts, {model.teeth[0]}/{model.teeth[1]} teeth: the hunting-tooth period), more "
+            f"than max_periods={max_periods}; pass runouts='drop' for the mesh-periodic "
+            "steady state without runouts (docs/steady-state.md#periods) or raise max_periods")
+    for name, v in (("rtol", rtol), ("atol", atol), ("ode_rtol", ode_rtol),
+                    ("ode_atol", ode_atol)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{where}: {name}={v!r} must be finite and > 0")
+    if not (isinstance(samples_per_mesh_period, int) and samples_per_mesh_period >= 8):
+        raise ValueError(f"{where}: samples_per_mesh_period={samples_per_mesh_period!r} must be "
+                         "an integer >= 8")
+    if steps_per_mesh_period is not None and not (
+            isinstance(steps_per_mesh_period, int) and steps_per_mesh_period >= 8):
+        raise ValueError(f"{where}: steps_per_mesh_period={steps_per_mesh_period!r} must be an "
+                         "integer >= 8 or None (adaptive steps)")
+    if method not in ("newton", "chord"):
+        raise ValueError(f"{where}: method={method!r}; expected 'newton' or 'chord'")
+    return model, _Settings(n, samples_per_mesh_period, rtol, atol, ode_rtol, ode_atol,
+                            int(newton_steps), int(max_steps), method,
+                            _steps(model, n, steps_per_mesh_period))
+
+
+def _initial_guess(model, guess):
+    m = model.n_modes
+    if guess is None:
+        return jnp.zeros(2 * m)
+    if isinstance(guess, SteadyState):
+        guess = guess.orbit.y0
+    g = jnp.asarray(guess, dtype=float)
+    if g.shape != (2 * m,):
+        raise ValueError(f"steady_state: initial_guess has shape {g.shape}; expected "
+                         f"({2 * m},) (a SteadyState or its orbit.y0)")
+    return g
+
+
+def steady_state(
+    model: Gearbox,
+    maneuver: AbstractManeuver | None = None,
+    *,
+    runouts: Literal["keep", "drop"] = "keep",
+    max_periods: int = 64,
+    initial_guess: SteadyState | Float[ArrayLike, " twom"] | None = None,
+    samples_per_mesh_period: int = 64,
+    rtol: float = 1e-7,
+    atol: float = 1e-7,
+    ode_rtol: float = 1e-8,
+    ode_atol: float = 1e-8,
+    newton_steps: int = 12,
+    max_steps: int = 200_000,
+    method: Literal["newton", "chord"] = "chord",
+    steps_per_mesh_period: int | None = 64,
+    throw: bool = True,
+) -> SteadyState:
+    """The periodic steady state of `model` under a time-invariant `maneuver` (docs/steady-state.md).
+
+    **Arguments:**
+
+    - `model`: a built gearbox (any speed: `eqx.tree_at(lambda m: m.speed, model, w)`).
+    - `maneuver`: `LevelFlight()` (default, 1 g), a `RotatingBase`, or a
+      :class:`jaxgear.PeriodicLoad` on one of them.
+    - `runouts`: `"keep"` (the period is the common period of mesh, shafts and load;
+      :func:`excitation_periods`) or `"drop"` (:func:`without_runouts`: mesh-periodic).
+    - `max_periods`: refuse (one-line error) a period longer than this many mesh periods.
+    - `initial_guess`: a previous :class:`SteadyState` or its `orbit.y0` (continuation);
+      default the static equilibrium.
+    - `samples_per_mesh_period`: output samples per mesh period.
+    - `rtol`, `atol`: Newton tolerances on the scaled state (≈ 1e-6 m units).
+    - `steps_per_mesh_period`: equal steps of the period integration per mesh period
+      (default 64: the discretisation moves the orbit by ~2e-5 of its largest state on the
+      AGB, docs/steady-state.md#why-shooting; doubled at low speed until the explicit method is
+      stable for the highest retained mode); `None`: adaptive steps to `ode_rtol`,
+      `ode_atol` (forward-mode derivatives only).
+    - `newton_steps`: Newton iteration limit; `max_steps`: adaptive step limit.
+    - `method`: `"chord"` (the monodromy matrix kept while the residual contracts) or
+      `"newton"` (a new one at every iteration); :func:`periodic_orbit`.
+    - `throw`: raise a one-line error when Newton did not converge (otherwise see
+      `result.converged`).
+
+    **Returns:** :class:`SteadyState`. Differentiable in the model's parameters by the
+    implicit function theorem, in forward mode (`jax.jvp`, `jax.jacfwd`) and, with fixed
+    steps (the default), in reverse mode (`jax.grad`).
+    """
+    maneuver = LevelFlight() if maneuver is None else maneuver
+    model, st = _settings(model, maneuver, runouts, max_periods, samples_per_mesh_period, rtol,
+                          atol, ode_rtol, ode_atol, newton_steps, max_steps, "steady_state",
+                          method, steps_per_mesh_period)
+    y_guess = _initial_guess(model, initial_guess)
+    s, period, orbit, (ts, q, qdot, accel, mesh_out, loads) = _steady_core(
+        model, maneuver, y_guess, st)
+    if throw and not isinstance(orbit.converged, jax.core.Tracer) and not bool(orbit.converged):
+        raise RuntimeError(
+            f"steady_state: no periodic solution found at {float(model.speed) / RPM:.6g} r/min "
+            f"(Newton residual {float(orbit.residual):.3g} after {int(orbit.newton_steps)} "
+            "iterations); try initial_guess from a nearby speed, or integrate first")
+    try:
+        f_m, f1 = float(model.mesh.mesh.f_m), float(model.mesh.mesh.f1)
+    except (TypeError, jax.errors.ConcretizationTypeError):
+        f_m, f1 = model.f_mesh, model.f_shaft1
+    z1, z2 = model.teeth
+    ni, no = model.node_dofs["power_input"], model.node_dofs["power_output"]
+    code = RESULTS.where(orbit.converged, RESULTS.successful, RESULTS.internal_error)
+    resp = Response(ts=ts, q=q, qdot=qdot, q_static=s.q_s, accel_measurement=accel,
+                    input_disp=q[:, np.asarray(ni)], output_disp=q[:, np.asarray(no)],
+                    bearing_loads=loads, mesh=mesh_out, result=code,
+                    num_steps=orbit.newton_steps, f_mesh=f_m, f_shaft1=f1,
+                    f_shaft2=f1 * z1 / z2)
+    m = model.n_modes
+    q0 = s.q_s + s.Phi @ (orbit.y0[:m] * _Q_SCALE)
+    qd0 = s.Phi @ (orbit.y0[m:] * _Q_SCALE * s.w_ref)
+    return SteadyState(orbit=orbit, response=resp, metrics=steady_metrics(mesh_out, loads, accel),
+                       period=period, initial_state=(q0, qd0), n_mesh_periods=st.n_periods)
+
+
+# ------------------------------------------------------------------------ speed sweeps
+
+
+@dataclasses.dataclass(frozen=True)
+class SpeedSweep:
+    """Steady states against speed (docs/steady-state.md#speed-sweeps).
+
+    **Fields:** `rpm` `(s,)` in the order swept; `direction`; `metrics`: name → `(s,)` array
+    (:func:`steady_metrics`, SI; NaN where the solve failed); `stable`, `converged` `(s,)`
+    bool; `max_multiplier` `(s,)` (largest Floquet multiplier modulus); `jumped` `(s,)`: the
+    continuation fell back to integrating (a jump off the previous branch); `failures`:
+    `(rpm, reason)` for each failed speed; `bearing_names`.
+    """
+
+    rpm: np.ndarray
+    direction: str
+    metrics: dict[str, np.ndarray]
+    stable: np.ndarray
+    converged: np.ndarray
+    max_multiplier: np.ndarray
+    jumped: np.ndarray
+    failures: list[tuple[float, str]]
+    bearing_names: tuple[str, ...] = ()
+
+    def to_xarray(self):
+        """An `xarray.Dataset` on the coordinate `rpm` (and `direction` as an attribute)."""
+        import xarray as xr
+
+        data = {k: ("rpm", v, {"units": _unit(k)}) for k, v in self.metrics.items()}
+        data["stable"] = ("rpm", self.stable)
+        data["converged"] = ("rpm", self.converged)
+        data["max_floquet_multiplier"] = ("rpm", self.max_multiplier, {"units": "1"})
+        data["jumped"] = ("rpm", self.jumped)
+        return xr.Dataset(data, coords={"rpm": ("rpm", self.rpm, {"units": "r/min"})},
+                          attrs={"direction": self.direction,
+                                 "bearing_names": ",".join(self.bearing_names),
+                                 "definitions": "docs/steady-state.md#outputs"})
+
+
+def _unit(name: str) -> str:
+    for k, u in METRIC_UNITS.items():
+        if name.endswith(k):
+            return u
+    return "1"
+
+
+def check_speeds(rpm, where: str = "speed_sweep") -> np.ndarray:
+    """`rpm` as a 1-D float array; one-line ValueError naming the field for an empty list,
+    a non-finite or non-positive speed (a range crossing zero has one)."""
+    try:
+        r = np.atleast_1d(np.asarray(rpm, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: rpm={rpm!r}: expected a list of speeds in r/min") from None
+    if r.ndim != 1 or r.size == 0:
+        raise ValueError(f"{where}: rpm is empty: give at least one speed in r/min")
+    for v in r.tolist():
+        if not math.isfinite(v):
+            raise ValueError(f"{where}: rpm={v!r}: every speed must be finite")
+    if np.any(r <= 0):
+        v = float(r[r <= 0][0])
+        raise ValueError(f"{where}: rpm={v!r}: every speed must be > 0 r/min (the range "
+                         f"{float(r.min()):g}..{float(r.max()):g} reaches or crosses zero)" if r.max() > 0
+                         else f"{where}: rpm={v!r}: every speed must be > 0 r/min")
+    return r
+
+
+@eqx.filter_jit
+def _sweep_point(model, maneuver, y_guess, st: _Settings):
+    s, period, ode, orbit = _solve(model, maneuver, y_guess, st)
+    n_s = st.samples_per_mesh_period * st.n_periods
+    _, _, _, accel, mesh_out, loads = _sample(model, maneuver, s, orbit.y0, period, n_s, ode,
+                                              st.steps)
+    return orbit, steady_metrics(mesh_out, loads, accel), s.valid
+
+
+_settle_jit = eqx.filter_jit(_settle)
+
+
+def speed_sweep(
+    model: Gearbox,
+    rpm: Sequence[float] | np.ndarray,
+    maneuver: AbstractManeuver | None = None,
+    *,
+    direction: Literal["up", "down"] = "up",
+    runouts: Literal["keep", "drop"] = "keep",
+    max_periods: int = 64,
+    settle_periods: int = 40,
+    samples_per_mesh_period: int = 32,
+    rtol: float = 1e-6,
+    atol: float = 1e-6,
+    ode_rtol: float = 1e-7,
+    ode_atol: float = 1e-7,
+    newton_steps: int = 10,
+    max_steps: int = 200_000,
+    method: Literal["newton", "chord"] = "chord",
+    steps_per_mesh_period: int | None = 64,
+    predictor: Literal["secant", "previous"] = "secant",
+    progress: Callable[[int, float], None] | None = None,
+) -> SpeedSweep:
+    """Steady states over input speeds with continuation (docs/steady-state.md#speed-sweeps).
+
+    **Arguments:**
+
+    - `model`, `maneuver`, `runouts`, `max_periods`, tolerances, `method`,
+      `steps_per_mesh_period`: as :func:`steady_state`.
+    - `rpm`: input speeds, r/min (finite, > 0); sorted ascending for `direction="up"`,
+      descending for `"down"`.
+    - `predictor`: the Newton start at each speed: `"secant"` (linear extrapolation from the
+      two previous solutions, when both converged on the same branch) or `"previous"` (the
+      previous solution).
+    - `settle_periods`: excitation periods integrated (adaptive steps to `ode_rtol`) from
+      the previous solution when Newton fails or lands on an unstable orbit (then Newton is
+      retried from there).
+    - `progress`: optional `callback(index, rpm)` after each speed.
+
+    **Returns:** :class:`SpeedSweep`. A speed whose solve fails is recorded in `failures`
+    (speed and reason), its metrics are NaN, and the sweep continues.
+    """
+    r = check_speeds(rpm)
+    if direction not in ("up", "down"):
+        raise ValueError(f"speed_sweep: direction={direction!r}; expected 'up' or 'down'")
+    if predictor not in ("secant", "previous"):
+        raise ValueError(f"speed_sweep: predictor={predictor!r}; expected 'secant' or 'previous'")
+    if not (isinstance(settle_periods, int) and settle_periods >= 1):
+        raise ValueError(f"speed_sweep: settle_periods={settle_periods!r} must be an integer >= 1")
+    r = np.sort(r) if direction == "up" else np.sort(r)[::-1]
+    maneuver = LevelFlight() if maneuver is None else maneuver
+    model, st = _settings(model, maneuver, runouts, max_periods, samples_per_mesh_period, rtol,
+                          atol, ode_rtol, ode_atol, newton_steps, max_steps, "speed_sweep",
+                          method, steps_per_mesh_period)
+    f_m0 = float(model.mesh.mesh.f_m)
+    y = jnp.zeros(2 * model.n_modes)
+    prev = None  # (rpm, y) of the solution before the last one, on the same branch
+    metrics: dict[str, list[float]] = {}
+    stable, conv, mmax, jumped, failures = [], [], [], [], []
+    for i, x in enumerate(r):
+        w = float(x) * RPM
+        mi = eqx.tree_at(lambda m: m.speed, model, jnp.asarray(w))
+        # the step count at this speed (the stability bound scales with 1/f_m): only the
+        # doubling changes it, so a sweep compiles a few variants at most
+        sti = dataclasses.replace(st, steps=_steps_at(model, st, f_m0 * w / float(model.speed),
+                                                      steps_per_mesh_period))
+        y_pred = y
+        if predictor == "secant" and prev is not None:
+            x_prev, y_prev, x_last = prev
+            y_pred = y + (y - y_prev) * ((float(x) - x_last) / (x_last - x_prev))
+        orbit, met, static_ok = _sweep_point(mi, maneuver, y_pred, sti)
+        jump = False
+        if not bool(static_ok):
+            pass  # no dynamics to follow: the static state itself is outside the model
+        elif not bool(orbit.converged) or not bool(orbit.stable):
+            # past a fold (or a failure): follow the physical response, then retry Newton
+            y_set = _settle_jit(mi, maneuver, y, settle_periods, sti)
+            if bool(jnp.all(jnp.isfinite(y_set))):
+                o2, m2, _ = _sweep_point(mi, maneuver, y_set, sti)
+                if bool(o2.converged) and (bool(o2.stable) or not bool(orbit.converged)):
+                    orbit, met, jump = o2, m2, True
+        ok = bool(orbit.converged)
+        if ok:
+            prev = None if jump or not conv or not conv[-1] else (
+                float(r[i - 1]), y, float(x))
+            y = orbit.y0
+        else:
+            prev = None
+            if not bool(static_ok):
+                why = ("the static equilibrium did not converge or lies outside the model's "
+                       "range (centre-distance offset beyond the mesh fit range: the input "
+                       "torque P/Ω grows as the speed falls)")
+            else:
+                why = (f"Newton did not converge in {int(orbit.newton_steps)} iterations "
+                       f"(residual {float(orbit.residual):.3g})")
+            failures.append((float(x), why))
+        for k, v in met.items():
+            metrics.setdefault(k, []).append(float(v) if ok else math.nan)
+        stable.append(bool(orbit.stable) and ok)
+        conv.append(ok)
+        mmax.append(float(jnp.abs(orbit.multipliers[0])) if ok else math.nan)
+        jumped.append(jump)
+        if progress is not None:
+            progress(i, float(x))
+    names = tuple(b.name for b in model.bearings)
+    return SpeedSweep(rpm=r, direction=direction,
+                      metrics={k: np.asarray(v) for k, v in metrics.items()},
+                      stable=np.asarray(stable), converged=np.asarray(conv),
+                      max_multiplier=np.asarray(mmax), jumped=np.asarray(jumped),
+                      failures=failures, bearing_names=names)
+
+
+def _steps_at(model, st: _Settings, f_m: float, steps_per_mesh_period):
+    """`_steps` at mesh frequency `f_m` (Hz) without building the model at that speed."""
+    if steps_per_mesh_period is None:
+        return None
+    w_max = float(jnp.max(model.basis_omega))
+    n = steps_per_mesh_period
+    while w_max / (f_m * n) > _H_OMEGA_MAX:
+        n *= 2
+    return n * st.n_periods
+
+
+def sweep_figure(sweeps: Sequence[SpeedSweep], *, title: str = ""):
+    """DTE fluctuation (std), dynamic factor, bearing radial load amplitude and casing
+    acceleration against speed, the sweep directions overlaid (unstable points hollow); a
+    matplotlib `Figure`. (The DTE RMS includes the mean, backlash plus deflection, so its
+    fluctuation is shown.)"""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True, layout="constrained")
+    for sw in sweeps:
+        style = {"up": ("C0", "-", "^"), "down": ("C3", "--", "v")}[sw.direction]
+        c, ls, mk = style
+        mt = sw.metrics
+        amp_keys = [k for k in mt if k.endswith("_radial_amp")]
+        series = [(mt["dte_std"] * 1e6, "DTE std (fluctuation) [µm]"),
+                  (mt["dynamic_factor"], "dynamic factor max F_n / mean F_n [1]"),
+                  (np.nanmax(np.stack([mt[k] for k in amp_keys]), axis=0) * 1e-3
+                   if amp_keys else np.zeros_like(sw.rpm), "max bearing radial load amplitude [kN]"),
+                  (mt["casing_accel_x_rms"] / 9.80665, "casing acceleration x RMS [g]")]
+        for ax, (v, lab) in zip(axes, series):
+            ax.plot(sw.rpm, v, ls=ls, color=c, lw=1.2, label=f"sweep {sw.direction}")
+            st = sw.stable
+            ax.plot(sw.rpm[st], v[st], mk, color=c, ms=3)
+            ax.plot(sw.rpm[~st], v[~st], mk, mfc="none", color=c, ms=4)
+            ax.set_ylabel(lab, fontsize=8)
+            ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("input speed [r/min]")
+    if title:
+        axes[0].set_title(title)
+    return fig
+
+
+@eqx.filter_jit
+def _osc_orbit(o, y, rtol, atol):
+    return periodic_orbit(_osc_field, y, o, period=o.period, rtol=rtol, atol=atol,
+                          dtmax=o.period / 32)
+
+
+@eqx.filter_jit
+def _osc_settle(o, y, n):
+    ys, _ = _integrate(_osc_field, y, o, 0.0, n * o.period,
+                       (1e-9, 1e-9, o.period / 32, 100_000))
+    return ys[-1]
+
+
+@eqx.filter_jit
+def _osc_sample(o, y):
+    ts = o.period * jnp.arange(256.0) / 256
+    ys, _ = _integrate(_osc_field, y, o, 0.0, o.period * (1 - 0.5 / 256),
+                       (1e-10, 1e-10, o.period / 64, 100_000), ts=ts)
+    return ys[:, 0]
+
+
+def oscillator_sweep(
+    osc: BacklashOscillator, omegas: Sequence[float] | np.ndarray, *, settle_periods: int = 40,
+    rtol: float = 1e-9, atol: float = 1e-9,
+) -> dict[str, np.ndarray]:
+    """Shooting continuation of the :class:`BacklashOscillator` over forcing frequencies
+    `omegas` (in the given order), with the same fallback as :func:`speed_sweep`.
+
+    **Returns:** dict with `omega`, `amplitude` ((max − min)/2 of x over a period), `x_max`,
+    `stable`, `converged`, `jumped` (arrays, in the order swept).
+    """
+    def solve(o, y):
+        return _osc_orbit(o, y, rtol, atol)
+
+    def settle(o, y):
+        return _osc_settle(o, y, settle_periods)
+
+    sample = _osc_sample
+    y = jnp.array([float(osc.f_mean + osc.b), 0.0])
+    out: dict[str, list] = {k: [] for k in ("omega", "amplitude", "x_max", "stable", "converged",
+                                            "jumped")}
+    for w in omegas:
+        o = eqx.tree_at(lambda m: m.omega, osc, jnp.asarray(float(w)))
+        orbit = solve(o, y)
+        jump = False
+        if not bool(orbit.converged) or not bool(orbit.stable):
+            o2 = solve(o, settle(o, y))
+            if bool(o2.converged) and (bool(o2.stable) or not bool(orbit.converged)):
+                orbit, jump = o2, True
+        ok = bool(orbit.converged)
+        if ok:
+            y = orbit.y0
+        x = sample(o, orbit.y0)
+        out["omega"].append(float(w))
+        out["amplitude"].append(0.5 * float(jnp.max(x) - jnp.min(x)) if ok else math.nan)
+        out["x_max"].append(float(jnp.max(x)) if ok else math.nan)
+        out["stable"].append(bool(orbit.stable) and ok)
+        out["converged"].append(ok)
+        out["jumped"].append(jump)
+    return {k: np.asarray(v) for k, v in out.items()}
