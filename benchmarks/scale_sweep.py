@@ -14,7 +14,7 @@ starts; peak RSS is per process). Run from the repository root:
 Every run uses the AGB case with a coarse casing (`--mesh-size-mm`, default 40) and a short
 window (`--duration`, `--transient`, default 2 ms each: ~1 mesh period kept) so that a figure
 takes minutes on a 2-core CPU; the compile is done before timing (one warm-up call) and the
-runs compared are interleaved (`--repeats`, best of) so a shared machine's load affects both
+runs compared are interleaved (`--repeats`, default 4, best of) so a shared machine's load affects both
 alike. With several CPU devices in one process the gearbox groups hold one case each
 (`jaxgear.sweep.gearbox_group_size`), so the 1- and 2-device runs do the same work; the
 `processes` figure runs two `jax.distributed` processes of one device each (any group size,
@@ -238,7 +238,7 @@ def main(argv=None) -> None:
     ap.add_argument("--sizes", default="64,256,1024", help="batch sizes of the batch figure")
     ap.add_argument("--memory-cases", default="128,10000", help="cases of the memory studies")
     ap.add_argument("--chunk", type=int, default=64, help="chunk size of the memory studies")
-    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=4)
     ap.add_argument("--mesh-size-mm", type=float, default=40.0)
     ap.add_argument("--duration", type=float, default=0.002)
     ap.add_argument("--transient", type=float, default=0.002)
