@@ -344,8 +344,7 @@ def build(case: Case | Train, *, cache_dir: str | pathlib.Path | None = None) ->
     omega1 = op.speed
     # bearings that need their shaft's speed (a rolling bearing's cage speed, docs/bearings.md)
     spin = {"driving": omega1, "driven": -omega1 * z1 / z2}
-    bearings = [el.with_shaft_speed(spin[b.shaft]) if hasattr(el, "with_shaft_speed") else el
-                for b, el in zip(case.bearings, bearings)]
+    bearings = [el.with_shaft_speed(spin[b.shaft]) for b, el in zip(case.bearings, bearings)]
     # load coupling damping from its damping ratio and the driven line's inertia (with the
     # pinion line reflected through the ratio)
     J_out = Ip[1] + Ip[0] * (z2 / z1) ** 2

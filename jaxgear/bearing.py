@@ -15,6 +15,10 @@ ground) and two methods,
 - `linearise(q0)`: the tangent stiffness and damping ``(K, C)`` (6×6) at the relative
   displacement `q0`.
 
+A bearing whose force depends on its shaft's speed overrides `with_shaft_speed(omega)`
+(by default the bearing itself): the build and the gearbox call it for every bearing with
+the spin speed derived from the model's one stored speed.
+
 The class attribute `linear` (default False) says that `force` *is* its linearisation
 (``F_b = K x + C ẋ`` for every x): the gearbox then folds the bearing into its constant
 operators once and never evaluates `force` during a solve. Every other bearing is folded in
@@ -81,6 +85,14 @@ class AbstractBearing(eqx.Module):
         (`jaxgear.rolling`); the split `F_b = K x + C ẋ + (F_b − K x − C ẋ)` is exact for
         any constant `(K, C)`."""
         return self.linearise(jnp.zeros(6))
+
+    def with_shaft_speed(self, omega: Float[ArrayLike, ""]) -> AbstractBearing:
+        """This bearing on a shaft turning at `omega` (rad/s). The build and the gearbox call
+        it for every bearing with its shaft's spin speed; a bearing whose force depends on
+        the speed (a rolling bearing's cage, `jaxgear.rolling`) overrides it. By default the
+        bearing is returned unchanged."""
+        del omega
+        return self
 
     @property
     def dofs(self) -> tuple[int, ...]:

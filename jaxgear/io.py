@@ -258,11 +258,24 @@ def _result_codes(result) -> np.ndarray:
     return np.asarray(jax.tree_util.tree_leaves(result)[0]).astype(np.int64)
 
 
-def _result_message(code: int) -> str:
-    import diffrax as dfx
+def _result_messages(result) -> str:
+    """`"code: message"` of every code present in `result` (one case or a batch), from
+    `jaxgear.RESULTS` (public equinox API: an item's message is `RESULTS[item]`)."""
+    import jax
 
-    msgs = dfx.RESULTS._index_to_message
-    return msgs[code] if 0 <= code < len(msgs) else f"unknown result code {code}"
+    from .results import RESULTS
+
+    codes = _result_codes(result).reshape(-1)
+    out = []
+    for code in np.unique(codes):
+        i = int(np.flatnonzero(codes == code)[0])
+        item = jax.tree_util.tree_map(lambda v, i=i: np.asarray(np.asarray(v).reshape(-1)[i]), result)
+        try:
+            text = RESULTS[item]
+        except ValueError:  # an item of diffrax's (parent) enumeration
+            text = RESULTS[RESULTS.promote(item)]
+        out.append(f"{int(code)}: {' '.join(text.split()) or 'successful'}")
+    return "; ".join(out)
 
 
 def _histories(res, batched: bool) -> dict[str, tuple[tuple[str, ...], np.ndarray, str]]:
@@ -373,9 +386,8 @@ def _dataset(res, summary: Mapping | None, overload_g, batched: bool, case, titl
         coords["axis"] = ("axis", np.array(["x", "y", "z"]), {"long_name": "body-frame axis"})
         codes = _result_codes(res.result)
         data_vars["solver_result"] = (("overload_g",) if batched else (), codes, {
-            "units": "1", "long_name": "diffrax result code (0 = successful)",
-            "messages": "; ".join(f"{i}: {m}" for i, m in enumerate(
-                __import__("diffrax").RESULTS._index_to_message))})
+            "units": "1", "long_name": "jaxgear result code (0 = successful)",
+            "messages": _result_messages(res.result)})
         data_vars["num_steps"] = (("overload_g",) if batched else (),
                                   np.asarray(res.num_steps).astype(np.int64),
                                   {"units": "1", "long_name": "solver steps"})

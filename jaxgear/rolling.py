@@ -548,14 +548,10 @@ def _shaft_index(model, b) -> int:
 def model_bearings(model) -> tuple[AbstractBearing, ...]:
     """`model.bearings`, every rolling bearing with its shaft and cage speed derived from the
     model's one stored speed (`model.spin` of its shaft), so that `eqx.tree_at` on
-    `model.speed` reaches the cage (the varying-compliance frequency) and the lives in hours.
-    Other bearings are returned as they are."""
-    out = []
-    for b in model.bearings:
-        if isinstance(b, RollingBearing):
-            b = b.with_shaft_speed(model.spin[_shaft_index(model, b)])
-        out.append(b)
-    return tuple(out)
+    `model.speed` reaches the cage (the varying-compliance frequency) and the lives in hours
+    (`AbstractBearing.with_shaft_speed`: other bearings are returned as they are)."""
+    spin = model.spin
+    return tuple(b.with_shaft_speed(spin[_shaft_index(model, b)]) for b in model.bearings)
 
 
 @eqx.filter_jit

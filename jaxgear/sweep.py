@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from .gearbox import Gearbox
 from .maneuver import AbstractManeuver, LevelFlight
 from .metrics import summarize
 from .solve import Response, simulate, simulate_batch
@@ -299,7 +300,7 @@ def _overload_key(maneuvers) -> np.ndarray:
 
 
 def sweep(
-    model,
+    model: Gearbox,
     accel_g: Float[ArrayLike, " n"] | None = None,
     *,
     maneuvers: AbstractManeuver | None = None,
@@ -402,7 +403,7 @@ class _ArraysOnly(eqx.Module):
 
 
 def sweep_parameter(
-    model,
+    model: Gearbox,
     where: Callable,
     values: Float[ArrayLike, " n ..."],
     maneuver: AbstractManeuver,

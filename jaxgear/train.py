@@ -611,9 +611,7 @@ def build_train(train: Train, *, cache_dir: str | pathlib.Path | None = None):
             casing_dofs = gdofs(n_sh, b.casing_node)
         si = names.index(b.shaft)
         el = b.element(shaft_dofs=gdofs(si, b.shaft_node), casing_dofs=casing_dofs)
-        if hasattr(el, "with_shaft_speed"):
-            el = el.with_shaft_speed(spin[si])
-        bearings.append(el)
+        bearings.append(el.with_shaft_speed(spin[si]))
     Ip = [B._polar_inertia(s) for s in shafts]
     elements, dofs = [], []
     for k, (m, geom) in enumerate(zip(train.meshes, geoms)):

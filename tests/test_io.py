@@ -3,6 +3,7 @@
 import math
 
 import _synthetic as syn
+import equinox as eqx
 import numpy as np
 import pytest
 import xarray as xr
@@ -51,6 +52,15 @@ def test_response_dataset_layout_and_values():
     assert ds.bearing2_radial_mean.attrs["units"] == "N"
     assert ds.mesh_stiffness_mean.attrs["units"] == "N/m"
     assert int(ds.solver_result) == 0
+
+
+def test_solver_result_names_jaxgear_codes():
+    # a jaxgear code (beyond diffrax's) is stored with its own message, not as "unknown"
+    res = eqx.tree_at(lambda r: r.result, syn.response(), jg.RESULTS.nonfinite_state)
+    da = io.response_to_xarray(res).solver_result
+    code = int(da)
+    assert code != 0 and da.attrs["messages"].startswith(f"{code}: non-finite state (NaN or inf)")
+    assert io.response_to_xarray(syn.response()).solver_result.attrs["messages"] == "0: successful"
 
 
 def test_response_with_overload_has_sweep_layout():
