@@ -569,7 +569,7 @@ def _cmd_run(args) -> int:
         what = f"load factor ({n[0]:g}, {n[1]:g}, {n[2]:g}) g"
     model = _build(case, source, stages)
     from . import io, plot
-    from .metrics import summarize
+    from .metrics import model_bearing_names, summarize
     from .solve import simulate
 
     stages.start(f"simulating {case.name} at {what} (compiles on first use)")
@@ -580,12 +580,10 @@ def _cmd_run(args) -> int:
         check_result(res, [what], source, case)
     stages.done(f"({int(res.num_steps)} steps)")
     stages.start("summarising and drawing figures")
-    rows = io.summary_rows(summarize(res), [n[0]])
+    rows = io.summary_rows(summarize(res, bearing_names=model_bearing_names(model)), [n[0]])
     ds = io.response_to_xarray(res, case=case, overload_g=n[0])
     ds.attrs["load_factor_g"] = list(n)
-    # the figures draw a pair's four bearings: none yet for a gear train (docs/gear-trains.md)
-    figs = ({} if hasattr(case, "meshes") else
-            plot.run_figures(res, title=case.name, bearing_names=_bearing_names(case)))
+    figs = plot.run_figures(res, title=case.name, bearing_names=_bearing_names(case))
     stages.done()
     return _write_and_report(out, rows, ds, figs, stages, args, case)
 
@@ -628,8 +626,7 @@ def _cmd_sweep(args) -> int:
     stages.start("summarising and drawing figures")
     rows = io.summary_rows(sw.summary, sw.overload_g)
     ds = sw.to_xarray(case=case)
-    figs = ({} if hasattr(case, "meshes") else
-            plot.sweep_figures(sw, title=case.name, bearing_names=_bearing_names(case)))
+    figs = plot.sweep_figures(sw, title=case.name, bearing_names=_bearing_names(case))
     stages.done()
     return _write_and_report(out, rows, ds, figs, stages, args, case)
 

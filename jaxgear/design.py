@@ -35,7 +35,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .gearbox import Gearbox
 from .maneuver import LevelFlight
-from .metrics import SUMMARY_NAMES, summarize
+from .metrics import SUMMARY_NAMES, model_bearing_names, model_summary_names, summarize
 from .results import RESULTS, result_message
 from .sensitivity import gradient_settings, resolve_parameters, set_parameters
 from .solve import simulate
@@ -172,9 +172,9 @@ class EnvelopeObjective(eqx.Module):
                  accel_g: Float[ArrayLike, " n"] | Sequence[float], *,
                  metric: str = "dte_std", temperature: float = 0.05, penalty: float = 0.0,
                  **settings):
-        if metric not in SUMMARY_NAMES:
+        if metric not in model_summary_names(model):
             raise ValueError(f"EnvelopeObjective: unknown metric {metric!r}; expected one of "
-                             "jaxgear.SUMMARY_NAMES")
+                             "jaxgear.metrics.model_summary_names(model)")
         if not (np.isfinite(temperature) and temperature > 0.0):
             raise ValueError(f"EnvelopeObjective: temperature={temperature!r} must be > 0")
         if not (np.isfinite(penalty) and penalty >= 0.0):
@@ -210,7 +210,8 @@ class EnvelopeObjective(eqx.Module):
         def one(a):
             mo, ma = set_parameters(self.model, LevelFlight(a * G0), values)
             res = simulate(mo, ma, **{**dict(self.settings), "throw": False})
-            return summarize(res)[self.metric], res.result == RESULTS.successful
+            out = summarize(res, bearing_names=model_bearing_names(self.model))
+            return out[self.metric], res.result == RESULTS.successful
 
         f, ok = jax.vmap(one)(self.accel_g)
         return f, valid & jnp.all(ok)
@@ -239,7 +240,7 @@ class EnvelopeObjective(eqx.Module):
 def _baseline(model, accel_g, metric, settings):
     def one(a):
         res = simulate(model, LevelFlight(a * G0), **settings)
-        return summarize(res)[metric], res.num_steps
+        return summarize(res, bearing_names=model_bearing_names(model))[metric], res.num_steps
 
     return jax.vmap(one)(accel_g)
 

@@ -166,6 +166,20 @@ def _per_mesh_metric(name: str) -> tuple[str, str] | None:
     return None
 
 
+def _named_bearing(base: str, stat: str) -> tuple[str, str] | None:
+    """(bearing name, component or '') of the base of a gear train's by-name bearing metric
+    `bearing_<name>_<component>_<stat>` / `bearing_<name>_angle_deg`, else None."""
+    if not base.startswith("bearing_") or len(base) <= len("bearing_"):
+        return None
+    rest = base[len("bearing_"):]
+    if stat == "angle_deg":
+        return rest, ""
+    for comp in _BEARING_COMPONENTS:
+        if rest.endswith("_" + comp) and len(rest) > len(comp) + 1:
+            return rest[: -len(comp) - 1], comp
+    return None
+
+
 def summary_units(name: str) -> str:
     """The SI unit of the summary metric `name` (one of `jaxgear.SUMMARY_NAMES`, or a gear
     train's per-mesh name)."""
@@ -203,6 +217,12 @@ def summary_description(name: str, bearing_names: Sequence[str] | None = None) -
     if (pm := _per_mesh_metric(name)) is not None:
         return f"{summary_description(pm[1])}, mesh {pm[0]}"
     base, stat = _split_summary_name(name)
+    if (nb := _named_bearing(base, stat)) is not None:
+        who = f"bearing {nb[0]}"
+        if stat == "angle_deg":
+            return (f"angle of the mean radial load of {who}, atan2(mean F_y, mean F_x), "
+                    "body frame")
+        return f"{_STATS[stat]} of the {_BEARING_COMPONENTS[nb[1]]} of {who} (shaft on casing)"
     if (m := _BEARING_BASE.fullmatch(base)) is not None:
         i = int(m.group(1))
         who = f"bearing {i}" + (f" ({bearing_names[i - 1]})" if bearing_names else "")
@@ -233,6 +253,10 @@ def summary_label(name: str) -> str:
     st = {"mean": "mean", "rms": "RMS", "std": "std about the mean", "p2p": "peak-to-peak",
           "fm_amp": "at f_m", "2fm_amp": "at 2 f_m", "3fm_amp": "at 3 f_m",
           "angle_deg": "angle"}[stat]
+    if (nb := _named_bearing(base, stat)) is not None:
+        if stat == "angle_deg":
+            return f"bearing {nb[0]} mean radial load angle"
+        return f"bearing {nb[0]} {nb[1]} load, {st}"
     if (m := _BEARING_BASE.fullmatch(base)) is not None:
         if stat == "angle_deg":
             return f"bearing {m.group(1)} mean radial load angle"
@@ -439,10 +463,11 @@ def sweep_to_xarray(sweep, *, case=None):
 
 def summary_rows(summary: Mapping, overload_g) -> list[dict[str, float]]:
     """Rows for :func:`write_summary_csv` from a summary dict (scalars or `(n,)` arrays)."""
-    from .metrics import mesh_names_of, n_bearings_of, summary_names
+    from .metrics import bearing_names_of, mesh_names_of, n_bearings_of, summary_names
 
     og = np.atleast_1d(_np(overload_g))
-    names = summary_names(max(n_bearings_of(summary), 1), mesh_names=mesh_names_of(summary))
+    names = summary_names(max(n_bearings_of(summary), 1), mesh_names=mesh_names_of(summary),
+                          bearing_names=bearing_names_of(summary))
     missing = [n for n in names if n not in summary]
     if missing:
         raise ValueError(f"summary_rows: summary lacks the metrics {missing}")
@@ -466,11 +491,12 @@ def write_summary_csv(path: str | os.PathLike, rows: Iterable[Mapping[str, float
     A row with a missing or an unknown column, or a non-finite value, raises `ValueError`
     (nothing is written): a summary never holds NaN.
     """
-    from .metrics import mesh_names_of, n_bearings_of, summary_names
+    from .metrics import bearing_names_of, mesh_names_of, n_bearings_of, summary_names
 
     rows = list(rows)
     names = summary_names(max(n_bearings_of(rows[0]) if rows else 4, 1),
-                          mesh_names=mesh_names_of(rows[0]) if rows else ())
+                          mesh_names=mesh_names_of(rows[0]) if rows else (),
+                          bearing_names=bearing_names_of(rows[0]) if rows else ())
     header = ("overload_g", *names)
     for i, r in enumerate(rows):
         keys = set(r)

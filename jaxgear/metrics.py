@@ -25,6 +25,7 @@ from jaxtyping import Array, Float
 from .bearing import bearing_load_components
 
 __all__ = [
+    "BEARING_METRIC_NAMES",
     "LABELLED_HARMONICS",
     "RENAMED",
     "SUMMARY_NAMES",
@@ -34,9 +35,12 @@ __all__ = [
     "alias_frequency",
     "amplitude_at",
     "amplitude_spectrum",
+    "bearing_names_of",
     "check_sample_rate",
     "label_frequency",
     "mean",
+    "model_bearing_names",
+    "model_summary_names",
     "n_bearings_of",
     "peak_to_peak",
     "rms",
@@ -296,7 +300,8 @@ def _stats(name: str) -> list[str]:
     return [f"{name}_mean", f"{name}_rms", f"{name}_std"]
 
 
-def summary_names(n_bearings: int = 4, *, mesh_names: tuple[str, ...] = ()) -> tuple[str, ...]:
+def summary_names(n_bearings: int = 4, *, mesh_names: tuple[str, ...] = (),
+                  bearing_names: tuple[str, ...] = ()) -> tuple[str, ...]:
     r"""The summary metric names of a model with `n_bearings` bearings, in summary.csv order.
 
     Per-bearing metrics come first, for bearings 1 … `n_bearings` in the model's (the case's)
@@ -312,12 +317,20 @@ def summary_names(n_bearings: int = 4, *, mesh_names: tuple[str, ...] = ()) -> t
       every mesh metric once per mesh, `mesh_<name>_<metric>` with the metric's leading
       `mesh_` dropped (`mesh_stage1_dte_rms`, `mesh_stage1_force_normal_mean`); the names
       above stay those of the first mesh.
+    - `bearing_names`: the bearings of a gear train, in bearing order (`()`, or one name per
+      bearing): after the per-mesh names, every per-bearing metric once per bearing, named
+      by bearing, `bearing_<name>_<metric>` (`bearing_idler_front_radial_mean`,
+      `bearing_idler_front_angle_deg`); the numbered names above stay.
 
     **Returns:** the names, a tuple of str.
     """
     if isinstance(n_bearings, bool) or not isinstance(n_bearings, int | np.integer) \
             or n_bearings < 1:
         raise ValueError(f"summary_names: n_bearings={n_bearings!r} must be an integer >= 1")
+    bearing_names = tuple(bearing_names)
+    if bearing_names and len(bearing_names) != n_bearings:
+        raise ValueError(f"summary_names: bearing_names has {len(bearing_names)} names for "
+                         f"n_bearings={n_bearings}")
     b = range(1, int(n_bearings) + 1)
     return tuple(
         [f"bearing{i}_{c}_mean" for i in b for c in ("x", "y", "z", "radial")]
@@ -325,7 +338,45 @@ def summary_names(n_bearings: int = 4, *, mesh_names: tuple[str, ...] = ()) -> t
         + [f"bearing{i}_radial_p2p" for i in b]
         + list(_OTHER_NAMES)
         + [_per_mesh(m, n) for m in mesh_names for n in MESH_METRIC_NAMES]
+        + [_per_bearing(nm, n) for nm in bearing_names for n in BEARING_METRIC_NAMES]
     )
+
+
+#: the per-bearing metrics of one bearing, `<metric>` of `bearing{i}_<metric>` and of a gear
+#: train's `bearing_<name>_<metric>`
+BEARING_METRIC_NAMES: tuple[str, ...] = ("x_mean", "y_mean", "z_mean", "radial_mean",
+                                         "angle_deg", "radial_p2p")
+
+
+def _per_bearing(bearing: str, metric: str) -> str:
+    """The by-name summary name of per-bearing metric `metric` (`radial_mean`):
+    `bearing_<bearing>_radial_mean`."""
+    return f"bearing_{bearing}_{metric}"
+
+
+def bearing_names_of(names) -> tuple[str, ...]:
+    """The bearing names of a gear train's summary (a dict or a sequence of summary metric
+    names): the `<name>` of every `bearing_<name>_x_mean`, in order; `()` for a two-shaft one."""
+    return tuple(m.group(1) for n in names if (m := _BEARING_NAMED_X.fullmatch(str(n))))
+
+
+_BEARING_NAMED_X = re.compile(r"bearing_(.+)_x_mean")
+
+
+def model_bearing_names(model) -> tuple[str, ...]:
+    """The names under which `model`'s summary names its bearings: every bearing's name for a
+    gear train (a model with `mesh_names`, docs/gear-trains.md#outputs), `()` for a two-shaft
+    model (numbered names only)."""
+    if not getattr(model, "mesh_names", ()):
+        return ()
+    return tuple(b.name for b in model.bearings)
+
+
+def model_summary_names(model) -> tuple[str, ...]:
+    """The summary names of `model`'s responses (:func:`summary_names` with its number of
+    bearings, its mesh names and, for a gear train, its bearing names)."""
+    return summary_names(len(model.bearings), mesh_names=tuple(model.mesh_names),
+                         bearing_names=model_bearing_names(model))
 
 
 def n_bearings_of(names) -> int:
@@ -436,7 +487,7 @@ def _mesh_metrics(out: dict, m: dict, ts, f_m) -> None:
     out["contact_stress_fm_amp"] = amplitude_at(sh, ts, f_m)
 
 
-def summarize(res, model=None) -> dict[str, Float[Array, ""]]:
+def summarize(res, model=None, *, bearing_names=None) -> dict[str, Float[Array, ""]]:
     r"""The summary metrics (:func:`summary_names`, SI units) of one response, as JAX scalars.
 
     Conventions, the same for every quantity: `*_mean` is the time mean over the window,
@@ -457,7 +508,13 @@ def summarize(res, model=None) -> dict[str, Float[Array, ""]]:
     - `model`: the :class:`jaxgear.Gearbox` of `res` (optional): with it, the life metrics of
       its rolling-element bearings follow the summary names (`bearing{i}_L10h`,
       `bearing{i}_L10r`, `bearing{i}_contact_stress_max`; `jaxgear.life_metrics`,
-      docs/bearings.md#life). Linear bearings have none.
+      docs/bearings.md#life). Linear bearings have none. For a gear train it also names
+      the by-name bearing metrics (below).
+    - `bearing_names`: the bearing names of a gear train's response, in bearing order: then
+      the per-bearing metrics come a second time, named by bearing,
+      `bearing_<name>_radial_mean` etc. (:func:`summary_names`, docs/gear-trains.md#outputs).
+      Default: `res.bearing_names` where the response carries them, else those of `model`
+      (:func:`model_bearing_names`), else none.
 
     **Returns:** dict name -> scalar in the order of `summary_names(n)` (then the life
     metrics), SI units (angles in degrees, lives in hours).
@@ -496,7 +553,15 @@ def summarize(res, model=None) -> dict[str, Float[Array, ""]]:
             one: dict[str, Array] = {}
             _mesh_metrics(one, mk, ts, fk)
             out.update({_per_mesh(name, n): v for n, v in one.items()})
-    summary = {n: out[n] for n in summary_names(n_b, mesh_names=names)}
+    if bearing_names is None:
+        bearing_names = tuple(getattr(res, "bearing_names", ()) or ())
+        if not bearing_names and model is not None:
+            bearing_names = model_bearing_names(model)
+    bearing_names = tuple(bearing_names)
+    for i, bn in enumerate(bearing_names, start=1):
+        out.update({_per_bearing(bn, n): out[f"bearing{i}_{n}"] for n in BEARING_METRIC_NAMES})
+    summary = {n: out[n] for n in summary_names(n_b, mesh_names=names,
+                                                bearing_names=bearing_names)}
     if model is not None:
         from .life import life_metrics
 

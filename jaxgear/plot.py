@@ -10,11 +10,15 @@ Quantity names (for :func:`plot_time_history` and :func:`plot_spectrum`): the ke
 `Response.mesh` (`stiffness`, `dte`, `ste`, `backlash`, `deflection`, `force_normal`,
 `force_tangential`, `force_radial`, `force_axial`, `center_distance_offset`,
 `contact_stress`, `contact_length`), `input_disp_{x,y,z}`, `output_disp_{x,y,z}`,
-`casing_accel_{x,y,z}` and `bearing{1..4}_{x,y,z,radial}` (see :data:`QUANTITIES`).
+`casing_accel_{x,y,z}` and `bearing{i}_{x,y,z,radial}` for every bearing i = 1 … n of the
+response (see :data:`QUANTITIES`, which lists bearings 1–4). A gear train's response
+(docs/gear-trains.md) has one set of mesh quantities per mesh: `mesh=` picks it by name (the
+first mesh by default), and the CLI figures draw every mesh and every bearing.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 
 import numpy as np
@@ -81,16 +85,50 @@ def _quantities() -> dict[str, tuple[str, str]]:
     return q
 
 
-#: quantity name -> (kind, label)
+#: quantity name -> (kind, label) (bearings 1–4 listed; any bearing number of the response works)
 QUANTITIES: dict[str, tuple[str, str]] = _quantities()
 
+_BEARING_Q = re.compile(r"bearing([1-9][0-9]*)_(x|y|z|radial)")
 
-def _signal(res, quantity: str, case_index: int | None) -> np.ndarray:
-    """The SI time history of `quantity`, shape (T,)."""
-    if quantity not in QUANTITIES:
+
+def _quantity(quantity: str) -> tuple[str, str]:
+    """(kind, label) of `quantity` (:data:`QUANTITIES`, or a bearing of any number)."""
+    if quantity in QUANTITIES:
+        return QUANTITIES[quantity]
+    m = _BEARING_Q.fullmatch(quantity)
+    if m is None:
         raise ValueError(f"unknown quantity {quantity!r}; known quantities are {sorted(QUANTITIES)}")
+    return "force", f"bearing {m.group(1)} load {m.group(2)}"
+
+
+def _meshes(res) -> tuple[tuple[str, ...], tuple[dict, ...], tuple[float, ...]]:
+    """(names, mesh output dicts, mesh frequencies) of every mesh of `res`: one unnamed mesh
+    (`("",)`) for a two-shaft response."""
+    names = tuple(getattr(res, "mesh_names", ()) or ())
+    if not names:
+        return ("",), (res.mesh,), (float(res.f_mesh),)
+    return names, (res.mesh, *(res.extra_meshes or ())), tuple(res.mesh_frequencies)
+
+
+def _mesh_index(res, mesh: str | None) -> int:
+    if mesh is None:
+        return 0
+    names = _meshes(res)[0]
+    if mesh not in names:
+        raise ValueError(f"mesh={mesh!r}: no such mesh; the meshes are "
+                         f"{[n for n in names if n]}")
+    return names.index(mesh)
+
+
+def _n_bearings(res) -> int:
+    return int(np.shape(res.bearing_loads)[-2])
+
+
+def _signal(res, quantity: str, case_index: int | None, mesh: str | None = None) -> np.ndarray:
+    """The SI time history of `quantity` (of mesh `mesh`, by name; default the first), (T,)."""
+    _quantity(quantity)
     if quantity in _MESH_KINDS:
-        x = np.asarray(res.mesh[quantity])
+        x = np.asarray(_meshes(res)[1][_mesh_index(res, mesh)][quantity])
     elif quantity.startswith(("input_disp_", "output_disp_", "casing_accel_")):
         src = {"input_disp": res.input_disp, "output_disp": res.output_disp,
                "casing_accel": res.accel_measurement}[quantity.rsplit("_", 1)[0]]
@@ -98,7 +136,11 @@ def _signal(res, quantity: str, case_index: int | None) -> np.ndarray:
     else:
         from .bearing import bearing_load_components
 
-        i, c = int(quantity[7]), quantity.split("_", 1)[1]
+        m = _BEARING_Q.fullmatch(quantity)
+        i, c = int(m.group(1)), m.group(2)
+        if i > _n_bearings(res):
+            raise ValueError(f"quantity {quantity!r}: the response has {_n_bearings(res)} "
+                             "bearings")
         x = np.asarray(bearing_load_components(res.bearing_loads[..., i - 1, :])[c])
     return _pick(x, case_index, "time history")
 
@@ -126,7 +168,9 @@ def _new_ax(ax):
     return Figure(figsize=(6.4, 4.0), layout="constrained").subplots()
 
 
-def plot_time_history(res, quantity: str, ax=None, *, case_index: int | None = None):
+def plot_time_history(res, quantity: str, ax=None, *, case_index: int | None = None,
+                      mesh: str | None = None, label: str | None = None,
+                      unit: tuple[str, float] | None = None):
     """Time history of `quantity` over the kept window (time in ms, value in display units).
 
     **Arguments:**
@@ -134,23 +178,27 @@ def plot_time_history(res, quantity: str, ax=None, *, case_index: int | None = N
     - `res`: a :class:`jaxgear.Response` (batched ones need `case_index`).
     - `quantity`: a name of :data:`QUANTITIES`.
     - `ax`: matplotlib axes to draw on (default: a new figure).
+    - `mesh`: a gear train's mesh (by name) of a mesh quantity; default the first mesh.
+    - `label`: legend label of the curve.
+    - `unit`: (display unit, factor from SI) to use instead of the one chosen from the values
+      (several curves on one axes).
 
     **Returns:** the axes.
     """
-    x = _signal(res, quantity, case_index)
+    x = _signal(res, quantity, case_index, mesh)
     ts = _pick(np.asarray(res.ts), case_index, "time axis")
-    kind, label = QUANTITIES[quantity]
-    unit, fac = _display(kind, x)
+    kind, qlabel = _quantity(quantity)
+    unit, fac = unit or _display(kind, x)
     ax = _new_ax(ax)
-    ax.plot(ts * 1e3, x * fac, lw=0.9)
+    ax.plot(ts * 1e3, x * fac, lw=0.9, label=label)
     ax.set_xlabel("time [ms]")
-    ax.set_ylabel(f"{label} [{unit}]")
+    ax.set_ylabel(f"{qlabel} [{unit}]")
     ax.grid(True, alpha=0.3)
     return ax
 
 
 def plot_spectrum(res, quantity: str, ax=None, *, n_peaks: int = 4, case_index: int | None = None,
-                  f_max: float | None = None):
+                  f_max: float | None = None, mesh: str | None = None):
     """One-sided amplitude spectrum of `quantity` with its largest lines labelled.
 
     The spectrum is :func:`jaxgear.metrics.amplitude_spectrum` and the lines are picked and
@@ -166,17 +214,22 @@ def plot_spectrum(res, quantity: str, ax=None, *, n_peaks: int = 4, case_index: 
     - `ax`: matplotlib axes to draw on (default: a new figure).
     - `n_peaks`: how many lines to label.
     - `f_max`: upper end of the frequency axis, Hz (default: (3 + 1/2) f_m, at most Nyquist).
+    - `mesh`: a gear train's mesh (by name): its mesh quantity, and its mesh frequency for the
+      axis and the labels ("fm" is that mesh's f_m; the sidebands use the first mesh's shaft
+      frequencies, `res.f_shaft1`, `res.f_shaft2`). Default: the first mesh.
 
     **Returns:** the axes.
     """
-    x = np.asarray(_signal(res, quantity, case_index), dtype=float)
+    x = np.asarray(_signal(res, quantity, case_index, mesh), dtype=float)
     ts = _pick(np.asarray(res.ts), case_index, "time axis")
     rate = sample_rate_of(ts)
     f, amp = amplitude_spectrum(x, rate)
-    f_m = float(res.f_mesh)
+    f_m = float(_meshes(res)[2][_mesh_index(res, mesh)])
     top = min((LABELLED_HARMONICS + 0.5) * f_m if f_max is None else f_max, 0.5 * rate)
     band = (f > 0.0) & (f <= top + 1e-9)
-    kind, label = QUANTITIES[quantity]
+    kind, label = _quantity(quantity)
+    if mesh is not None and quantity in _MESH_KINDS:
+        label = f"{label}, mesh {mesh}"
     unit, fac = _display(kind, amp[band])
     ax = _new_ax(ax)
     ax.vlines(f[band], 0.0, amp[band] * fac, lw=1.2)
@@ -200,48 +253,57 @@ def _legend_outside(ax) -> None:
               frameon=False)
 
 
-# line styles of bearings 1..4: curves that coincide (symmetric shafts) stay visible
+# line styles of bearings 1..4 (then again for 5..8, ...; the colours differ): curves that
+# coincide (symmetric shafts) stay visible
 _STYLES = ("-", (0, (5, 3)), (0, (1.5, 2)), (0, (6, 2, 1.5, 2)))
 
 
-def _bearing_labels(bearing_names: Sequence[str] | None) -> list[str]:
+def _bearing_labels(bearing_names: Sequence[str] | None, n: int = 4) -> list[str]:
     if bearing_names is None:
-        return [f"bearing {i}" for i in range(1, 5)]
-    if len(bearing_names) != 4:
-        raise ValueError(f"bearing_names: expected 4 names, got {len(bearing_names)}")
-    return [f"{n} ({i})" if n != f"bearing{i}" else f"bearing {i}"
-            for i, n in enumerate(bearing_names, 1)]
+        return [f"bearing {i}" for i in range(1, n + 1)]
+    if len(bearing_names) != n:
+        raise ValueError(f"bearing_names: expected {n} names (one per bearing), got "
+                         f"{len(bearing_names)}")
+    return [f"{nm} ({i})" if nm != f"bearing{i}" else f"bearing {i}"
+            for i, nm in enumerate(bearing_names, 1)]
 
 
 def plot_bearing_loads(obj, ax=None, *, case_index: int | None = None,
                        bearing_names: Sequence[str] | None = None):
-    """Radial loads of bearings 1–4: against overload for a :class:`jaxgear.Sweep`
-    (the window means), or against time for a :class:`jaxgear.Response`.
+    """Radial loads of every bearing (1 … n, n = 4 for the built-in two-shaft cases): against
+    overload for a :class:`jaxgear.Sweep` (the window means), or against time for a
+    :class:`jaxgear.Response`.
 
     **Arguments:**
 
     - `obj`: a :class:`jaxgear.Sweep` or a :class:`jaxgear.Response`.
     - `ax`: matplotlib axes to draw on (default: a new figure).
     - `case_index`: the case of a batched Response.
-    - `bearing_names`: the case's bearing names (legend), default "bearing 1".."bearing 4".
+    - `bearing_names`: the case's bearing names (legend), one per bearing; default
+      "bearing 1" … "bearing n".
 
     **Returns:** the axes.
     """
+    from .metrics import n_bearings_of
+
     ax = _new_ax(ax)
-    labels = _bearing_labels(bearing_names)
     if hasattr(obj, "summary"):
+        n = n_bearings_of(obj.summary)
+        labels = _bearing_labels(bearing_names, n)
         og = np.asarray(obj.overload_g)
-        ys = [np.asarray(obj.summary[f"bearing{i}_radial_mean"]) for i in range(1, 5)]
+        ys = [np.asarray(obj.summary[f"bearing{i}_radial_mean"]) for i in range(1, n + 1)]
         unit, fac = _display("force", np.concatenate(ys))
-        for lab, y, ls in zip(labels, ys, _STYLES):
-            ax.plot(og, y * fac, marker="o", ls=ls, ms=3, label=lab)
+        for k, (lab, y) in enumerate(zip(labels, ys)):
+            ax.plot(og, y * fac, marker="o", ls=_STYLES[k % 4], ms=3, label=lab)
         ax.set_xlabel("overload along body x [g]")
         ax.set_ylabel(f"mean radial bearing load [{unit}]")
     else:
+        n = _n_bearings(obj)
+        labels = _bearing_labels(bearing_names, n)
         ts = _pick(np.asarray(obj.ts), case_index, "time axis")
-        ys = [_signal(obj, f"bearing{i}_radial", case_index) for i in range(1, 5)]
+        ys = [_signal(obj, f"bearing{i}_radial", case_index) for i in range(1, n + 1)]
         unit, fac = _display("force", np.concatenate(ys))
-        for lab, y, ls in zip(labels, ys, _STYLES):
+        for lab, y, ls in zip(labels, ys, _STYLES * (n // 4 + 1)):
             ax.plot(ts * 1e3, y * fac, lw=1.1, ls=ls, label=lab)
         ax.set_xlabel("time [ms]")
         ax.set_ylabel(f"radial bearing load [{unit}]")
@@ -325,23 +387,42 @@ RUN_FIGURES = ("time_histories", "spectra", "bearing_loads")
 SWEEP_FIGURES = ("sweep_bearing_loads", "sweep_mesh")
 
 
+def _mesh_rows(res, ax, az, q: str) -> None:
+    """Quantity `q` of every mesh of a gear train's response on the axes `ax` and `az`, one
+    curve per mesh (labelled by mesh), in one display unit."""
+    names, meshes, _ = _meshes(res)
+    unit = _display(_quantity(q)[0], np.concatenate([np.asarray(m[q]).ravel() for m in meshes]))
+    for nm in names:
+        plot_time_history(res, q, ax, mesh=nm, label=nm, unit=unit)
+        plot_time_history(res, q, az, mesh=nm, label=nm, unit=unit)
+
+
 def run_figures(res, *, title: str = "", bearing_names: Sequence[str] | None = None) -> dict:
     """The CLI's figures of one simulation: name -> matplotlib Figure (:data:`RUN_FIGURES`).
 
     `time_histories` (mesh and node quantities over the whole window, and beside each a zoom
     on the last :data:`ZOOM_PERIODS` mesh periods), `spectra` (DTE, casing acceleration, input
-    displacement, mesh stiffness, up to (3 + 1/2) f_m) and `bearing_loads`. Warns
-    (:class:`jaxgear.metrics.SampleRateWarning`) if the sample rate cannot show 3 f_m.
+    displacement, mesh stiffness, up to (3 + 1/2) f_m) and `bearing_loads` (every bearing).
+    For a gear train (a response with `mesh_names`) the mesh rows of the time histories hold
+    one curve per mesh (legend: the mesh names), and the spectra show the DTE and the mesh
+    stiffness of every mesh, each up to (3 + 1/2) times its own f_m. Warns
+    (:class:`jaxgear.metrics.SampleRateWarning`) if the sample rate cannot show 3 f_m of every
+    mesh.
     """
     ts = np.asarray(res.ts)
-    check_sample_rate(sample_rate_of(ts), float(res.f_mesh))
+    names, _, freqs = _meshes(res)
+    train = bool(names[0])
+    check_sample_rate(sample_rate_of(ts), max(freqs))
     figs = {}
     fig, axes = _grid(len(_RUN_HISTORIES), 2, f"{title} time histories".strip(), width=4.6,
                       height=2.0)
     t_zoom = max(ts[0], ts[-1] - ZOOM_PERIODS / float(res.f_mesh))
     for q, (ax, az) in zip(_RUN_HISTORIES, axes):
-        plot_time_history(res, q, ax)
-        plot_time_history(res, q, az)
+        if train and q in _MESH_KINDS:
+            _mesh_rows(res, ax, az, q)
+        else:
+            plot_time_history(res, q, ax)
+            plot_time_history(res, q, az)
         # the quantity as a title over both panels' rows, the unit alone on the axis: long
         # labels do not fit beside a short panel
         _label_as_title(ax)
@@ -350,15 +431,30 @@ def run_figures(res, *, title: str = "", bearing_names: Sequence[str] | None = N
         az.set_xlim(t_zoom * 1e3, ts[-1] * 1e3)
         if t_zoom > ts[0]:
             ax.axvspan(t_zoom * 1e3, ts[-1] * 1e3, color="C1", alpha=0.12, lw=0)
-    axes[0, 1].set_title(f"zoom: last {ZOOM_PERIODS} mesh periods", fontsize=9, loc="left")
+    zoom = "" if not train else f" of {names[0]}"
+    axes[0, 1].set_title(f"zoom: last {ZOOM_PERIODS} mesh periods{zoom}", fontsize=9, loc="left")
+    if train:
+        _legend_outside(axes[0, 1])
     for ax in axes[:-1].ravel():
         ax.set_xlabel("")
     figs["time_histories"] = fig
-    fig, axes = _grid(2, 2, f"{title} amplitude spectra".strip())
-    for q, ax in zip(_RUN_SPECTRA, axes.ravel()):
-        plot_spectrum(res, q, ax)
+    if train:
+        panels = ([("dte", n) for n in names] + [("stiffness", n) for n in names]
+                  + [("casing_accel_x", None), ("input_disp_x", None)])
+    else:
+        panels = [(q, None) for q in _RUN_SPECTRA]
+    rows = (len(panels) + 1) // 2
+    fig, axes = _grid(rows, 2, f"{title} amplitude spectra".strip())
+    for (q, mesh), ax in zip(panels, axes.ravel()):
+        plot_spectrum(res, q, ax, mesh=mesh)
+        if mesh is not None:
+            _label_as_title(ax)
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
     figs["spectra"] = fig
-    fig, axes = _grid(1, 1, f"{title} bearing loads".strip(), width=6.4, height=3.6)
+    n_b = _n_bearings(res)
+    fig, axes = _grid(1, 1, f"{title} bearing loads".strip(), width=6.4 + 0.4 * max(n_b - 4, 0),
+                      height=3.6)
     plot_bearing_loads(res, axes[0, 0], bearing_names=bearing_names)
     figs["bearing_loads"] = fig
     return figs
@@ -367,10 +463,15 @@ def run_figures(res, *, title: str = "", bearing_names: Sequence[str] | None = N
 def sweep_figures(sweep, *, title: str = "", bearing_names: Sequence[str] | None = None) -> dict:
     """The CLI's figures of a sweep: name -> matplotlib Figure (:data:`SWEEP_FIGURES`).
 
-    `sweep_bearing_loads` (mean radial loads against overload) and `sweep_mesh` (one summary
-    metric per axes: centre-distance offset, backlash, mesh stiffness and its f_m amplitude,
-    DTE mean and std, mean mesh-force components, contact stress, node displacements).
+    `sweep_bearing_loads` (mean radial loads of every bearing against overload) and
+    `sweep_mesh` (one summary metric per axes: centre-distance offset, backlash, mesh
+    stiffness and its f_m amplitude, DTE mean and std, mean mesh-force components, contact
+    stress, node displacements). For a gear train each mesh panel holds one curve per mesh
+    (its `mesh_<name>_...` metric; legend in the first panel).
     """
+    from .io import summary_label
+    from .metrics import MESH_METRIC_NAMES, _per_mesh, mesh_names_of
+
     figs = {}
     fig, axes = _grid(1, 1, f"{title} bearing loads against overload".strip(), width=6.4,
                       height=3.6)
@@ -378,8 +479,24 @@ def sweep_figures(sweep, *, title: str = "", bearing_names: Sequence[str] | None
     figs["sweep_bearing_loads"] = fig
     fig, axes = _grid(4, 3, f"{title} mesh and displacements against overload".strip(),
                       width=4.0, height=2.6)
+    meshes = mesh_names_of(sweep.summary)
+    og = np.asarray(sweep.overload_g)
+    first = True
     for name, ax in zip(_SWEEP_PANELS, axes.ravel()):
-        plot_sweep(sweep, name, ax)
+        if meshes and name in MESH_METRIC_NAMES:
+            ys = [np.asarray(sweep.summary[_per_mesh(m, name)]) for m in meshes]
+            unit, fac = _display(_summary_kind(name),
+                                 np.concatenate([np.atleast_1d(y) for y in ys]))
+            for m, y in zip(meshes, ys):
+                ax.plot(og, y * fac, "o-", ms=3, label=m)
+            ax.set_xlabel("overload along body x [g]")
+            ax.set_ylabel(f"{summary_label(name)} [{unit}]")
+            ax.grid(True, alpha=0.3)
+            if first:
+                ax.legend(fontsize=7, frameon=False)
+                first = False
+        else:
+            plot_sweep(sweep, name, ax)
         _label_as_title(ax)
     for ax in axes[:-1].ravel():
         ax.set_xlabel("")

@@ -27,7 +27,15 @@ be a selector in the `eqx.tree_at` style, `lambda g: g.driven.segments[1].d_oute
 (:func:`jaxgear.geometry.selector_name`).
 
 `{shaft}` is `driving`, `driven` or `casing` (substructures 0, 1, 2); bearings are numbered
-1..4 as in docs/api/index.md. A parameter that covers several entries of an array (radial = x and y,
+1..4 as in docs/api/index.md.
+
+**Gear trains** (docs/gear-trains.md#sensitivities-and-design): `{shaft}` is a shaft name of
+the train (or `casing`); bearings are numbered 1..n in the train's bearing order or named,
+`bearing_<name>.k_radial` (the same parameter as its number: name it once); `mesh.*` is the
+first mesh and `mesh_<name>.damping_ratio`, `mesh_<name>.te_amplitude[k]` any mesh by name
+($c_m$ of each mesh with the inertias of its own two shafts). The metrics are the train's
+summary names, per-mesh `mesh_<name>_...` and by-name `bearing_<name>_...` included
+(:func:`jaxgear.metrics.model_summary_names`). Shaft geometry parameters are two-shaft only. A parameter that covers several entries of an array (radial = x and y,
 tilt = θx and θy) is their common value: setting it to `p` shifts every entry of the group by
 `p - p0` (`p0` = the first entry), so equal entries stay equal and the derivative is the sum of
 the entries' partial derivatives. The mesh damping ratio enters through
@@ -74,7 +82,7 @@ from jaxtyping import Array, ArrayLike, Float
 from . import geometry as _geo
 from .gearbox import Gearbox
 from .maneuver import AbstractManeuver, LevelFlight
-from .metrics import summarize, summary_names
+from .metrics import model_bearing_names, model_summary_names, summarize
 from .solve import simulate
 from .units import G0
 
@@ -89,7 +97,6 @@ __all__ = [
     "set_parameters",
 ]
 
-_SHAFTS = {"driving": 0, "driven": 1, "casing": 2}
 _BEARING_GROUPS = {
     "radial": (0, 1),
     "axial": (2,),
@@ -97,9 +104,11 @@ _BEARING_GROUPS = {
     "torsion": (5,),
 }
 _BEARING_RE = re.compile(r"^bearing([1-9][0-9]*)\.([kc])_(radial|axial|tilt|torsion)$")
-_SUB_RE = re.compile(r"^(driving|driven|casing)\.(disk_mass|disk_Id|disk_Ip|density_scale)"
+_BEARING_NAMED_RE = re.compile(r"^bearing_(.+)\.([kc])_(radial|axial|tilt|torsion)$")
+_SUB_RE = re.compile(r"^([^.\[\]]+)\.(disk_mass|disk_Id|disk_Ip|density_scale)"
                      r"(?:\[([0-9]+)\])?$")
 _TE_RE = re.compile(r"^mesh\.te_amplitude([1-9][0-9]*)?$")
+_MESH_RE = re.compile(r"^mesh_(.+)\.(damping_ratio|te_amplitude([1-9][0-9]*)?)$")
 _MODEL_SCALARS = ("input_torque", "load_stiffness", "modal_damping_ratio")
 
 
@@ -126,13 +135,39 @@ def _rotation_inertia(sub) -> Float[Array, ""]:
     return jnp.sum(sub.M[np.ix_(i, i)])
 
 
-def _zeta_factor(model) -> Float[Array, ""]:
-    r"""$2\sqrt{\bar k_m m_e}$ of the nominal model, N·s/m per unit damping ratio (constant)."""
-    g = model.mesh.mesh.geometry
-    I1 = _rotation_inertia(model.substructures[0])
-    I2 = _rotation_inertia(model.substructures[1])
+def _shaft_indices(model) -> dict[str, int]:
+    """Substructure index of each shaft name `{shaft}` of the parameter names: `driving`,
+    `driven` (and `casing`) for a two-shaft model; a gear train's shaft names (its
+    `model.case.shafts`, in order) and `casing`."""
+    shafts = getattr(model.case, "shafts", None) if model.mesh_names else None
+    names = ("driving", "driven") if shafts is None else tuple(s.name for s in shafts)
+    out = {n: i for i, n in enumerate(names)}
+    if len(model.substructures) > len(names):
+        out["casing"] = len(names)
+    return out
+
+
+def _substructure_of(model, dof: int) -> int:
+    """The substructure that holds global DOF `dof`."""
+    return max(i for i, o in enumerate(model.offsets) if o <= dof)
+
+
+def _mesh_element(model, k: int):
+    """Mesh `k` (0 = the first, `model.mesh`) as stored in the model (its own `omega1`
+    leaf is not read for k > 0; `Gearbox.meshes`)."""
+    return model.mesh if k == 0 else model.extra_meshes[k - 1]
+
+
+def _zeta_factor(model, k: int = 0) -> Float[Array, ""]:
+    r"""$2\sqrt{\bar k_m m_e}$ of mesh `k` of the nominal model, N·s/m per unit damping ratio
+    (constant), with the rotation inertias of the mesh's two shafts."""
+    el = _mesh_element(model, k)
+    g = el.mesh.geometry
+    dofs = model.meshes_dofs[k]
+    I1 = _rotation_inertia(model.substructures[_substructure_of(model, dofs[0])])
+    I2 = _rotation_inertia(model.substructures[_substructure_of(model, dofs[6])])
     m_e = I1 * I2 / (I1 * g.rb2**2 + I2 * g.rb1**2)
-    k_mean = model.mesh.mesh.stiffness.mean(jnp.zeros(()))
+    k_mean = el.mesh.stiffness.mean(jnp.zeros(()))
     return jax.lax.stop_gradient(2.0 * jnp.sqrt(k_mean * m_e))
 
 
@@ -150,6 +185,15 @@ def _parse(name: str | Callable, model, maneuver) -> _Param:
             f"sensitivity parameter {name!r} must be a string such as 'bearing1.k_radial' "
             "(see jaxgear.sensitivity)"
         )
+    m = _BEARING_NAMED_RE.match(name)
+    if m:
+        bnames = [b.name for b in model.bearings]
+        if m.group(1) not in bnames:
+            raise ValueError(f"sensitivity parameter {name!r}: no bearing named {m.group(1)!r}; "
+                             f"the bearings are {bnames}")
+        p = _parse(f"bearing{bnames.index(m.group(1)) + 1}.{m.group(2)}_{m.group(3)}",
+                   model, maneuver)
+        return _Param(name, p.get, p.set)
     m = _BEARING_RE.match(name)
     if m:
         i = int(m.group(1))
@@ -174,8 +218,12 @@ def _parse(name: str | Callable, model, maneuver) -> _Param:
             lambda mo, ma, p: (eqx.tree_at(where, mo, _shift(where(mo), idx, p)), ma),
         )
     m = _SUB_RE.match(name)
+    shafts = _shaft_indices(model)
+    if m and m.group(1) not in shafts:
+        raise ValueError(f"sensitivity parameter {name!r}: no shaft {m.group(1)!r}; the "
+                         f"substructures are {list(shafts)}")
     if m:
-        s, field, j = _SHAFTS[m.group(1)], m.group(2), m.group(3)
+        s, field, j = shafts[m.group(1)], m.group(2), m.group(3)
         sub = model.substructures[s]
 
         def where(mo, s=s, field=field):
@@ -215,6 +263,13 @@ def _parse(name: str | Callable, model, maneuver) -> _Param:
 
         return _Param(name, lambda mo, ma: where_c(mo) / factor,
                       lambda mo, ma, p: (eqx.tree_at(where_c, mo, p * factor), ma))
+    m = _MESH_RE.match(name)
+    if m and model.mesh_names:
+        if m.group(1) not in model.mesh_names:
+            raise ValueError(f"sensitivity parameter {name!r}: no mesh {m.group(1)!r}; the "
+                             f"meshes are {list(model.mesh_names)}")
+        return _mesh_param(name, model, model.mesh_names.index(m.group(1)), m.group(2),
+                           m.group(3))
     m = _TE_RE.match(name)
     if m:
         amp = model.mesh.mesh.error.amplitudes
@@ -251,6 +306,9 @@ def _parse(name: str | Callable, model, maneuver) -> _Param:
 
         return _Param(name, lambda mo, ma: where_s(mo),
                       lambda mo, ma, p: (eqx.tree_at(where_s, mo, jnp.asarray(p)), ma))
+    if _geo.is_geometry_name(name) and model.mesh_names:
+        raise ValueError(f"sensitivity parameter {name!r}: shaft geometry parameters are not "
+                         "available for gear trains (docs/gear-trains.md)")
     if _geo.is_geometry_name(name):
         key = _geo.geometry_keys(model, name)
         if not isinstance(model.basis, jax.core.Tracer):
@@ -264,15 +322,48 @@ def _parse(name: str | Callable, model, maneuver) -> _Param:
     )
 
 
+def _mesh_param(name: str, model, k: int, what: str, harmonic: str | None) -> _Param:
+    """`mesh_<name>.damping_ratio`, `.te_amplitude`, `.te_amplitude{j}` of mesh `k` of a gear
+    train (as `mesh.damping_ratio` etc. of its first mesh)."""
+    if k == 0:
+        def where(mo):
+            return mo.mesh.mesh
+    else:
+        def where(mo):
+            return mo.extra_meshes[k - 1].mesh
+    if what == "damping_ratio":
+        factor = _zeta_factor(model, k)
+        return _Param(name, lambda mo, ma: where(mo).c_m / factor,
+                      lambda mo, ma, p: (eqx.tree_at(lambda x: where(x).c_m, mo, p * factor), ma))
+    n_h = where(model).error.amplitudes.shape[0]
+
+    def where_a(mo):
+        return where(mo).error.amplitudes
+
+    if harmonic is None:
+        if n_h == 0:
+            raise ValueError(f"sensitivity parameter {name!r}: the mesh has no TE harmonics")
+        a1 = where_a(model)[0]
+        if not isinstance(a1, jax.core.Tracer) and float(a1) == 0.0:
+            raise ValueError(f"sensitivity parameter {name!r}: the first TE amplitude is 0 m, "
+                             "so the harmonics cannot be scaled with it")
+        return _Param(name, lambda mo, ma: where_a(mo)[0],
+                      lambda mo, ma, p: (eqx.tree_at(where_a, mo,
+                                                     where_a(mo) * (p / where_a(mo)[0])), ma))
+    j = int(harmonic)
+    if j > n_h:
+        raise ValueError(f"sensitivity parameter {name!r}: harmonic {j} must be in 1..{n_h}")
+    return _Param(name, lambda mo, ma: where_a(mo)[j - 1],
+                  lambda mo, ma, p: (eqx.tree_at(where_a, mo, where_a(mo).at[j - 1].set(p)), ma))
+
+
 def parameter_names(model: Gearbox, maneuver: AbstractManeuver | None = None) -> tuple[str, ...]:
     """Every parameter name `wrt` accepts for `model` (and `maneuver`), in a fixed order."""
     names = []
     for i, b in enumerate(model.bearings, start=1):
         names += [f"bearing{i}.{f}_{g}" for f in "kc" for g in _BEARING_GROUPS
                   if not (f == "c" and g == "torsion") and _has_diagonal(b, f)]
-    for shaft, s in _SHAFTS.items():
-        if s >= len(model.substructures):  # rigid ground: no casing substructure
-            continue
+    for shaft, s in _shaft_indices(model).items():
         sub = model.substructures[s]
         n = sub.disk_mass.shape[0]
         for field in ("disk_mass", "disk_Id", "disk_Ip"):
@@ -283,8 +374,13 @@ def parameter_names(model: Gearbox, maneuver: AbstractManeuver | None = None) ->
     names.append("mesh.damping_ratio")
     n_h = model.mesh.mesh.error.amplitudes.shape[0]
     names += ["mesh.te_amplitude"] * (n_h > 0) + [f"mesh.te_amplitude{k}" for k in range(1, n_h + 1)]
+    for k, mn in enumerate(model.mesh_names):  # a gear train: every mesh by name
+        names.append(f"mesh_{mn}.damping_ratio")
+        n_k = _mesh_element(model, k).mesh.error.amplitudes.shape[0]
+        names += ([f"mesh_{mn}.te_amplitude"] * (n_k > 0)
+                  + [f"mesh_{mn}.te_amplitude{j}" for j in range(1, n_k + 1)])
     names += list(_MODEL_SCALARS)
-    if model.case is not None:
+    if model.case is not None and not model.mesh_names:
         names += list(_geo.geometry_names(model))
     return tuple(names)
 
@@ -348,12 +444,12 @@ def _check_metrics(metrics, model) -> tuple[str, ...]:
     metrics = (metrics,) if isinstance(metrics, str) else tuple(metrics)
     if not metrics:
         raise ValueError("sensitivities: metrics=() must name at least one summary metric")
-    known = summary_names(len(model.bearings))
+    known = model_summary_names(model)
     for k in metrics:
         if k not in known:
             raise ValueError(f"sensitivities: unknown metric {k!r}; expected one of "
-                             "jaxgear.summary_names(n_bearings) (e.g. 'bearing1_radial_mean', "
-                             "'dte_std')")
+                             "jaxgear.metrics.model_summary_names(model) (e.g. "
+                             "'bearing1_radial_mean', 'dte_std')")
     return metrics
 
 
@@ -374,10 +470,11 @@ def metric_function(
     """
     metrics = _check_metrics(metrics, model)
     params = resolve_parameters(wrt, model, maneuver)
+    bnames = model_bearing_names(model)
 
     def f(values: dict) -> Float[Array, " metrics"]:
         mo, ma = _apply(params, model, maneuver, values)
-        out = summarize(simulate(mo, ma, **settings))
+        out = summarize(simulate(mo, ma, **settings), bearing_names=bnames)
         return jnp.stack([out[k] for k in metrics])
 
     return f
@@ -571,7 +668,7 @@ def _jacobian(model, maneuver, p0, metrics, names, mode, settings):
 @eqx.filter_jit
 def _probe_jit(model, maneuver, metrics, settings):
     res = simulate(model, maneuver, **settings)
-    out = summarize(res)
+    out = summarize(res, bearing_names=model_bearing_names(model))
     return jnp.stack([out[k] for k in metrics]), res.num_steps
 
 
@@ -636,7 +733,7 @@ def _envelope_jacobian(model, accel_g, gravity, metrics, names, mode, settings):
 def _probe_envelope(model, accel_g, gravity, metrics, settings):
     def one(a):
         res = simulate(model, LevelFlight(a * G0, gravity=gravity), **settings)
-        out = summarize(res)
+        out = summarize(res, bearing_names=model_bearing_names(model))
         return jnp.stack([out[k] for k in metrics]), res.num_steps
 
     return jax.vmap(one)(accel_g)

@@ -33,7 +33,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .maneuver import AbstractManeuver, LevelFlight
-from .metrics import summarize
+from .metrics import model_bearing_names, summarize
 from .solve import Response, simulate, simulate_batch
 from .units import G0
 
@@ -343,7 +343,7 @@ def sweep(
     if devices is None and group_size is None:
         # one ODE for the whole batch (see `jaxgear.solve.simulate_batch`), summaries vmapped
         res = simulate_batch(model, maneuvers, **settings)
-        summ = eqx.filter_vmap(summarize)(res)
+        summ = eqx.filter_vmap(_summarize_for(model))(res)
         return Sweep(overload_g=ax, summary=summ, responses=res if keep_responses else None,
                      case=model.case)
 
@@ -358,6 +358,12 @@ def sweep(
                  case=model.case)
 
 
+def _summarize_for(model):
+    """`summarize` with the model's by-name bearing metrics (a gear train's; none for a case)."""
+    names = model_bearing_names(model)
+    return lambda res: summarize(res, bearing_names=names)
+
+
 def _settings_key(settings: dict) -> tuple:
     return tuple(sorted(settings.items()))
 
@@ -366,7 +372,7 @@ def _sweep_group(shared, mans):
     model, settings = shared
     # errors are result codes inside the sharded program (no host callbacks); raised after
     res = simulate_batch(model, mans, throw=False, **dict(settings))
-    return res, eqx.filter_vmap(summarize)(res)
+    return res, eqx.filter_vmap(_summarize_for(model))(res)
 
 
 def _parameter_group(shared, vs):
@@ -374,7 +380,7 @@ def _parameter_group(shared, vs):
 
     def one(v):
         res = simulate(eqx.tree_at(where, model, v), maneuver, throw=False, **dict(settings))
-        return res, summarize(res)
+        return res, _summarize_for(model)(res)
 
     return jax.vmap(one)(vs)
 
@@ -440,7 +446,7 @@ def sweep_parameter(
         def one(v):
             m = eqx.tree_at(where, model, v)
             res = simulate(m, maneuver, **settings)
-            return res, summarize(res)
+            return res, _summarize_for(model)(res)
 
         res, summ = jax.vmap(one)(values)
         return Sweep(overload_g=ax, summary=summ, responses=res if keep_responses else None,

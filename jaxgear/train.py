@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import pathlib
+import re
 from collections import deque
 from dataclasses import dataclass
 
@@ -66,6 +67,12 @@ __all__ = [
 
 #: tolerance of the layout checks (a given shaft position, a closed loop of meshes), m
 POSITION_TOL = 1e-6
+
+# mesh and bearing names become parts of output and parameter names (mesh_<name>_dte_rms,
+# bearing_<name>_radial_mean, bearing_<name>.k_radial)
+_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_]*")
+_NAME_RULE = ("must be letters, digits and underscores, starting with a letter or digit (it "
+              "names outputs: mesh_<name>_..., bearing_<name>_...)")
 
 
 @dataclass(frozen=True)
@@ -219,6 +226,9 @@ class Train:
         mnames = [m.name for m in self.meshes]
         if len(set(mnames)) != len(mnames):
             _err(self, "meshes", mnames, "mesh names must be unique")
+        for k, m in enumerate(self.meshes):
+            if not _NAME_RE.fullmatch(str(m.name)):
+                _err(self, f"meshes[{k}].name", m.name, _NAME_RULE)
         teeth: dict[str, tuple[int, str]] = {}
         forms: dict[str, tuple[tuple[float, ...], str]] = {}
         for k, m in enumerate(self.meshes):
@@ -263,6 +273,9 @@ class Train:
         bnames = [b.name for b in self.bearings]
         if len(set(bnames)) != len(bnames):
             _err(self, "bearings", bnames, "bearing names must be unique")
+        for i, b in enumerate(self.bearings):
+            if not _NAME_RE.fullmatch(str(b.name)):
+                _err(self, f"bearings[{i}].name", b.name, _NAME_RULE)
         for i, b in enumerate(self.bearings):
             if b.shaft not in names:
                 _err(self, f"bearings[{i}].shaft", b.shaft, f"unknown shaft; the shafts are {names}")

@@ -107,3 +107,88 @@ def test_run_figures_zoom_panels_legends_and_sample_rate_warning():
     slow = dataclasses.replace(res, f_mesh=1200.0)  # Nyquist 3200 Hz < 3600 Hz
     with pytest.warns(SampleRateWarning, match="sample rate 6400 Hz"):
         plot.run_figures(slow)
+
+
+def _train_response():
+    """The synthetic response as a gear train's: six bearings (bearing 6 carries the same
+    load as bearing 2, scaled by 3) and a second mesh `m2` at f_m2 = 600 Hz whose DTE is a
+    1 µm sinusoid at its own mesh frequency."""
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    res = syn.response()
+    loads = np.zeros((syn.T, 6, 6))
+    loads[:, :4] = np.asarray(res.bearing_loads)
+    loads[:, 5] = 3.0 * loads[:, 1]
+    f2 = 600.0
+    m2 = dict(res.mesh)
+    ts = np.asarray(res.ts)
+    m2["dte"] = jnp.asarray(1e-6 * np.sin(2 * np.pi * f2 * (ts - ts[0])))
+    return dataclasses.replace(res, bearing_loads=jnp.asarray(loads), extra_meshes=(m2,),
+                               mesh_names=("m1", "m2"), mesh_frequencies=(syn.F_MESH, f2))
+
+
+def test_train_figures_every_bearing_and_mesh():
+    res = _train_response()
+    # any bearing number of the response; one past the last is refused
+    ax = plot.plot_time_history(res, "bearing6_radial", _ax())
+    np.testing.assert_allclose(ax.lines[0].get_ydata(), 15.0, rtol=1e-12)  # 3 x 5 kN
+    with pytest.raises(ValueError, match="has 6 bearings"):
+        plot.plot_time_history(res, "bearing7_radial", _ax())
+    # a mesh by name: its own signal, and its spectrum labelled at its own f_m
+    ax = plot.plot_time_history(res, "dte", _ax(), mesh="m2")
+    np.testing.assert_allclose(np.max(ax.lines[0].get_ydata()), 1.0, rtol=0.02)  # µm
+    ax = plot.plot_spectrum(res, "dte", _ax(), mesh="m2", n_peaks=1)
+    assert [t.get_text() for t in ax.texts] == ["fm"]
+    assert ax.texts[0].xy[0] == pytest.approx(600.0)
+    assert ax.get_xlim()[1] == pytest.approx(min(3.5 * 600.0, syn.RATE / 2))
+    with pytest.raises(ValueError, match="mesh='m3': no such mesh"):
+        plot.plot_time_history(res, "dte", _ax(), mesh="m3")
+    names = ["a", "b", "c", "d", "e", "f"]
+    figs = plot.run_figures(res, title="train", bearing_names=names)
+    assert set(figs) == set(plot.RUN_FIGURES)
+    bax = figs["bearing_loads"].axes[0]
+    assert len(bax.lines) == 6
+    assert [t.get_text() for t in bax.get_legend().get_texts()] == [f"{n} ({i})" for i, n in
+                                                                   enumerate(names, 1)]
+    np.testing.assert_allclose(bax.lines[5].get_ydata(), 15.0, rtol=1e-12)
+    # mesh rows: one curve per mesh (the second mesh's DTE is its own 1 µm sinusoid)
+    dte_whole = figs["time_histories"].axes[0]
+    assert len(dte_whole.lines) == 2
+    np.testing.assert_allclose(np.max(dte_whole.lines[1].get_ydata()), 1.0, rtol=0.02)
+    # spectra: DTE and stiffness of each mesh, the casing and input node (6 panels)
+    spec = [a for a in figs["spectra"].axes if a.get_visible()]
+    assert len(spec) == 6
+    assert spec[1].get_title(loc="left").endswith("mesh m2")
+    with pytest.raises(ValueError, match="expected 6 names"):
+        plot.run_figures(res, bearing_names=names[:4])
+    for fig in figs.values():
+        buf = _io.BytesIO()
+        fig.savefig(buf, format="png", dpi=40)
+        assert Image.open(_io.BytesIO(buf.getvalue())).format == "PNG"
+
+
+def test_train_sweep_figures_one_curve_per_mesh():
+    import jax
+    import jax.numpy as jnp
+
+    import jaxgear as jg
+
+    og = (-10.0, 0.0, 10.0)
+    rs = []
+    for g in og:
+        r = _train_response()
+        rs.append(r.__class__(**{**{f: getattr(r, f) for f in r.__dataclass_fields__},
+                                 "input_disp": r.input_disp * (1 + g / 10.0)}))
+    each = [jg.summarize(r, bearing_names=tuple("abcdef")) for r in rs]
+    summ = {k: jnp.stack([e[k] for e in each]) for k in each[0]}
+    sw = jg.Sweep(overload_g=jnp.asarray(og), summary=summ,
+                  responses=jax.tree.map(lambda *a: jnp.stack(a), *rs))
+    figs = plot.sweep_figures(sw, title="train", bearing_names=list("abcdef"))
+    assert len(figs["sweep_bearing_loads"].axes[0].lines) == 6
+    dte_std = next(a for a in figs["sweep_mesh"].axes
+                   if a.get_title(loc="left") == "DTE δ, std about the mean")
+    assert [ln.get_label() for ln in dte_std.lines] == ["m1", "m2"]
+    # the second mesh: a 1 µm sinusoid, std 1/√2 µm at every overload
+    np.testing.assert_allclose(dte_std.lines[1].get_ydata(), 1.0 / np.sqrt(2.0), rtol=1e-3)

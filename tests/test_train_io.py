@@ -44,7 +44,7 @@ def _small_idler():
 @pytest.mark.slow
 def test_cli_run_train_file(tmp_path):
     """Measured ~40 s on the shared 2-core machine (rigid-ground idler train, ISO stiffness,
-    a CLI run of its train file)."""
+    a CLI run of its train file, with its figures)."""
     from jaxgear.cli import main
     from jaxgear.train import train_to_toml
 
@@ -61,6 +61,13 @@ def test_cli_run_train_file(tmp_path):
     assert ds["mesh_force_normal"].dims[-2:] == ("time", "mesh")
     rows = io.read_summary_csv(out / "summary.csv")
     assert "mesh_m2_dte_rms" in rows[0]
+    # every bearing by name too (the same value as its number), and the figures of a train
+    for i, b in enumerate(t.bearings, start=1):
+        assert rows[0][f"bearing_{b.name}_radial_mean"] == rows[0][f"bearing{i}_radial_mean"]
+    from PIL import Image
+
+    for fig in jg.plot.RUN_FIGURES:
+        assert Image.open(out / f"{fig}.png").format == "PNG"
     # the idler passes the force on: both meshes carry the same mean normal force
     fn = ds["mesh_force_normal"].mean("time").values.ravel()
     assert fn[1] == pytest.approx(fn[0], rel=2e-2)

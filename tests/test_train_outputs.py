@@ -57,3 +57,45 @@ def test_two_stage_train_per_mesh_outputs_and_mesh_lines():
            + float(model.load_damping) * res.qdot[:, model.output_dof])
     P_out = float(np.mean(T_c)) * float(model.spin[2])
     assert P_out == pytest.approx(T_in * float(model.speed), rel=1e-3)
+
+
+def test_per_bearing_summary_names_by_bearing_name(tmp_path):
+    """A gear train's summary names every bearing by name too (`bearing_<name>_<metric>`, after
+    the per-mesh names), equal to its numbered metric; csv round trip, units, descriptions."""
+    import dataclasses
+
+    import _synthetic as syn
+    import jax.numpy as jnp
+
+    from jaxgear import io
+    from jaxgear.metrics import BEARING_METRIC_NAMES, bearing_names_of
+
+    bn = ("in_front", "in_rear", "idler_x", "idler_y")
+    names = summary_names(4, mesh_names=("m1",), bearing_names=bn)
+    plain = summary_names(4, mesh_names=("m1",))
+    assert names[: len(plain)] == plain and len(set(names)) == len(names)
+    assert names[len(plain):] == tuple(f"bearing_{b}_{m}" for b in bn for m in BEARING_METRIC_NAMES)
+    assert bearing_names_of(names) == bn and bearing_names_of(plain) == ()
+    with pytest.raises(ValueError, match="bearing_names has 3 names for n_bearings=4"):
+        summary_names(4, bearing_names=bn[:3])
+    res = dataclasses.replace(syn.response(), mesh_names=("m1",), mesh_frequencies=(syn.F_MESH,))
+    assert tuple(jg.summarize(res)) == plain  # no names known: numbered only
+    out = jg.summarize(res, bearing_names=bn)
+    assert tuple(out) == names
+    for i, b in enumerate(bn, start=1):
+        for m in BEARING_METRIC_NAMES:
+            assert out[f"bearing_{b}_{m}"] == out[f"bearing{i}_{m}"]
+    # bearing 2 of the synthetic response carries (3000, 4000, -120) N: radial 5 kN
+    assert float(out["bearing_in_rear_radial_mean"]) == pytest.approx(5000.0, rel=1e-12)
+    assert float(out["bearing_in_rear_angle_deg"]) == pytest.approx(
+        np.degrees(np.arctan2(4000.0, 3000.0)), rel=1e-12)
+    rows = io.summary_rows({k: jnp.asarray(v) for k, v in out.items()}, [0.0])
+    io.write_summary_csv(tmp_path / "s.csv", rows)
+    back = io.read_summary_csv(tmp_path / "s.csv")[0]
+    assert tuple(back)[1:] == names
+    assert io.summary_units("bearing_idler_x_angle_deg") == "deg"
+    assert io.summary_units("bearing_idler_x_z_mean") == "N"
+    assert io.summary_description("bearing_idler_x_z_mean") == (
+        "time mean of the axial (z) load of bearing idler_x (shaft on casing)")
+    assert io.summary_label("bearing_idler_y_radial_p2p") == (
+        "bearing idler_y radial load, peak-to-peak")
