@@ -35,7 +35,9 @@ the train (or `casing`); bearings are numbered 1..n in the train's bearing order
 first mesh and `mesh_<name>.damping_ratio`, `mesh_<name>.te_amplitude[k]` any mesh by name
 ($c_m$ of each mesh with the inertias of its own two shafts). The metrics are the train's
 summary names, per-mesh `mesh_<name>_...` and by-name `bearing_<name>_...` included
-(:func:`jaxgear.metrics.model_summary_names`). Shaft geometry parameters are two-shaft only. A parameter that covers several entries of an array (radial = x and y,
+(:func:`jaxgear.metrics.model_summary_names`). Shaft geometry parameters are two-shaft only.
+
+A parameter that covers several entries of an array (radial = x and y,
 tilt = θx and θy) is their common value: setting it to `p` shifts every entry of the group by
 `p - p0` (`p0` = the first entry), so equal entries stay equal and the derivative is the sum of
 the entries' partial derivatives. The mesh damping ratio enters through

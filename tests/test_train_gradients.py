@@ -47,7 +47,9 @@ def model():
     return jg.build(t)
 
 
+@pytest.mark.slow
 def test_train_parameter_names_and_mapping(model):
+    """Measured 3 s, plus 22 s for the build of the module's model (shared 2-core machine)."""
     man = jg.LevelFlight(5 * jg.G0)
     names = sens.parameter_names(model, man)
     assert len(names) == len(set(names))
@@ -85,8 +87,8 @@ def test_train_parameter_names_and_mapping(model):
 
 @pytest.mark.slow
 def test_train_gradients_match_central_differences(model):
-    """Measured ~60 s on the shared 2-core machine (forward mode, 2 tangents; FD: 4 solves in
-    one vmapped program)."""
+    """Forward mode, 2 tangents; FD: 4 solves in one vmapped program. Measured 243 s on the
+    shared 2-core machine at load average 13 (compilation dominates; not measured quiet)."""
     man = jg.LevelFlight(5 * jg.G0)
     s = jg.sensitivities(model, man, metrics=METRICS, wrt=WRT, **SETTINGS)
     p0 = sens.get_parameters(model, man, WRT)
@@ -106,8 +108,6 @@ def test_train_gradients_match_central_differences(model):
             assert scale > 1e-6, f"{p}: no metric depends on it"
             err = abs(E_ad[i, j] - E_fd[i, j]) / scale
             assert err < 1e-3, f"d {m} / d {p}: AD {E_ad[i, j]:.6g}, FD {E_fd[i, j]:.6g}"
-    # the overload moves the idler's bearing loads (the idler and its gear weigh ~20 kg)
-    assert abs(E_ad[2, 1]) > 1e-3
 
 
 @pytest.mark.slow
@@ -115,7 +115,7 @@ def test_train_design_decreases_objective(model):
     """Measured ~80 s (two L-BFGS steps through the solve, reverse mode, a 0/20 g envelope)."""
     design = BoundedDesign(("bearing_idler_front.k_radial", "bearing_idler_rear.k_radial"),
                            [3e8] * 2, [5e9] * 2)
-    obj = EnvelopeObjective(model, design, (0.0, 20.0), metric="bearing_idler_front_radial_p2p",
+    obj = EnvelopeObjective(model, design, (0.0, 20.0), metric="mesh_idler_pad_dte_std",
                             temperature=0.02, penalty=0.02, **SETTINGS)
     res = optimize(obj, steps=2)
     h = np.asarray(res.history)

@@ -67,7 +67,8 @@ def test_cli_run_train_file(tmp_path):
     from PIL import Image
 
     for fig in jg.plot.RUN_FIGURES:
-        assert Image.open(out / f"{fig}.png").format == "PNG"
+        with Image.open(out / f"{fig}.png") as img:
+            assert img.format == "PNG"
     # the idler passes the force on: both meshes carry the same mean normal force
     fn = ds["mesh_force_normal"].mean("time").values.ravel()
     assert fn[1] == pytest.approx(fn[0], rel=2e-2)
