@@ -9,6 +9,10 @@ Layout (body frame, m): the casing spans z = 0 … 0.16 with 12 mm end walls who
 (z = 0.006 and z = 0.154) carry the bearing seats; the driving shaft's input spline sticks out
 of the front wall (z < 0), the driven shaft's output end out of the back wall (z > 0.16); the
 gears sit mid-casing at z = 0.08.
+
+Bearings: `agb` carries catalogue rolling-element bearings sized to the journals (one reason
+each in `_rolling_bearings`); `agb_linear` the same stage on constant 6x6 springs
+(`_linear_bearings`), for comparison and for the results recorded with linear bearings.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from __future__ import annotations
 import math
 
 from ..case import (
+    BallBearing,
     Bearing,
     BoxCasing,
     Case,
@@ -24,6 +29,7 @@ from ..case import (
     Material,
     Node,
     Operating,
+    RollerBearing,
     Settings,
     Shaft,
     ShaftSegment,
@@ -58,8 +64,47 @@ def _segments_mass(segments, rho):
     )
 
 
-def agb() -> Case:
-    """The accessory-gearbox stage (docs/reference-cases.md) with documented plausible choices."""
+def _linear_bearings() -> tuple[Bearing, ...]:
+    """The linear bearings of `agb_linear`."""
+    # Springs standing for rolling-element bearings of order 5e8 N/m radially
+    # (docs/reference-cases.md gives 1e8–1e9), axial 2e8 N/m, tilting 5e4 N·m/rad (deep-groove ball bearings), θz free.
+    # Damping 2e3 N·s/m radial (order of rolling-bearing damping with oil film).
+    def brg(name, shaft, node, k_r=5e8):
+        return Bearing(name, shaft, node, name, k_radial=k_r, k_axial=2e8, k_tilt=5e4,
+                       c_radial=2e3, c_axial=1e3, c_tilt=1.0)
+
+    return (
+        brg("bearing1", "driving", "bearing1"),
+        brg("bearing2", "driving", "bearing2"),
+        brg("bearing3", "driven", "bearing3"),
+        brg("bearing4", "driven", "bearing4"),
+    )
+
+
+def _rolling_bearings() -> tuple[BallBearing | RollerBearing, ...]:
+    """The catalogue rolling-element bearings of `agb`, one reason each. Clearances are
+    operating clearances: the ISO 5753-1 Group N (CN) unmounted range reduced by the
+    interference fits, taken as about half the CN mid value (an estimate; the clearance is a
+    design variable of the bearing studies)."""
+    return (
+        # 40 mm journal, casing bore radius 40 mm: a 6208 (OD 80 mm) locates the driving
+        # shaft at its input end and carries the helix's axial load (~10 kN)
+        BallBearing(name="bearing1", shaft="driving", shaft_node="bearing1",
+                    casing_node="bearing1", designation="6208", clearance=10e-6),
+        # the other driving journal floats axially: NU208 (same OD, 1.9x the 6208's C)
+        RollerBearing(name="bearing2", shaft="driving", shaft_node="bearing2",
+                      casing_node="bearing2", designation="NU208", clearance=20e-6),
+        # 50 mm journal, bore radius 45 mm: an NU210 floats the driven shaft at its free end
+        RollerBearing(name="bearing3", shaft="driven", shaft_node="bearing3",
+                      casing_node="bearing3", designation="NU210", clearance=20e-6),
+        # a 6210 (OD 90 mm) locates the driven shaft at its output end
+        BallBearing(name="bearing4", shaft="driven", shaft_node="bearing4",
+                    casing_node="bearing4", designation="6210", clearance=10e-6),
+    )
+
+
+def _stage(bearings, name: str, note: str) -> Case:
+    """The stage with the given bearings (everything else is the same in both cases)."""
     rho = STEEL.rho
     # Pitch radii from ISO 21771 (docs/gear-mesh.md): r1 = 50.599 mm, r2 = 125.398 mm.
     r1 = 23 * 4.25 * MM / math.cos(math.radians(15.0)) / 2.0
@@ -149,20 +194,6 @@ def agb() -> Case:
         n_slices=24,
     )
 
-    # Bearings: rolling-element bearings of order 5e8 N/m radially (docs/reference-cases.md
-    # gives 1e8–1e9), axial 2e8 N/m, tilting 5e4 N·m/rad (deep-groove ball bearings), θz free.
-    # Damping 2e3 N·s/m radial (order of rolling-bearing damping with oil film).
-    def brg(name, shaft, node, k_r=5e8):
-        return Bearing(name, shaft, node, name, k_radial=k_r, k_axial=2e8, k_tilt=5e4,
-                       c_radial=2e3, c_axial=1e3, c_tilt=1.0)
-
-    bearings = (
-        brg("bearing1", "driving", "bearing1"),
-        brg("bearing2", "driving", "bearing2"),
-        brg("bearing3", "driven", "bearing3"),
-        brg("bearing4", "driven", "bearing4"),
-    )
-
     # Casing: cast aluminium box enclosing both gears with ~15 mm clearance:
     # x from -0.075 to 0.325 (wheel tip at 0.306), y ±0.15 (wheel tip 0.130), z 0…0.16.
     casing = BoxCasing(
@@ -187,8 +218,8 @@ def agb() -> Case:
     )
     settings = Settings(duration=0.05, transient=0.02, sample_rate=25600.0)
     return Case(
-        name="agb",
-        description=__doc__.strip().splitlines()[0],
+        name=name,
+        description=f"{__doc__.strip().splitlines()[0]} {note}",
         driving_shaft=driving,
         driven_shaft=driven,
         gear_pair=gears,
@@ -197,3 +228,19 @@ def agb() -> Case:
         operating=operating,
         settings=settings,
     )
+
+
+def agb() -> Case:
+    """The accessory-gearbox stage (docs/reference-cases.md) on catalogue rolling-element
+    bearings sized to its 40 mm (driving) and 50 mm (driven) journals: 6208 + NU208, NU210 +
+    6210 (docs/bearings.md). The built-in case and the command line's default."""
+    return _stage(_rolling_bearings(), "agb",
+                  "Rolling bearings: 6208 + NU208 (driving), NU210 + 6210 (driven), "
+                  "docs/bearings.md.")
+
+
+def agb_linear() -> Case:
+    """The same stage on linear bearings (constant 6x6 springs of aerospace order), kept for
+    comparison with `agb` and for the results recorded with linear bearings."""
+    return _stage(_linear_bearings(), "agb_linear",
+                  "Linear bearings (constant 6x6 springs), for comparison with agb.")

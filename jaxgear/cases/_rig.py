@@ -5,6 +5,10 @@ Given by the study: a spur pair m 2 mm, α 20°, z 17/42, face widths 12 / 10 mm
 33.8 / 47.9 / 58.6 r/min, accelerometer (x) on the input-end bearing housing sampled at
 10 240 Hz. Rig dimensions are not given: the choices below are those of a small laboratory
 gearbox with 20 mm shafts in 6204 ball bearings, each with its reason.
+
+Bearings: `centrifuge_rig` carries four catalogue 6204 ball bearings (`_rolling_bearings`);
+`centrifuge_rig_linear` the same rig on constant 6x6 springs (`_linear_bearings`), for
+comparison and for the results recorded with linear bearings.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from __future__ import annotations
 import math
 
 from ..case import (
+    BallBearing,
     Bearing,
     BoxCasing,
     Case,
@@ -40,8 +45,34 @@ def _disk(name, z, r_out, r_in, width, rho=7850.0):
                 0.5 * m * (r_out**2 + r_in**2))
 
 
-def centrifuge_rig() -> Case:
-    """The centrifuge test rig (docs/reference-cases.md) with documented plausible choices."""
+def _linear_bearings() -> tuple[Bearing, ...]:
+    """The linear bearings of `centrifuge_rig_linear`."""
+    # springs standing for 6204 deep-groove ball bearings, lightly loaded: 1.5e8 N/m radial,
+    # 5e7 axial
+    def brg(name, shaft, node):
+        return Bearing(name, shaft, node, name, k_radial=1.5e8, k_axial=5e7, k_tilt=1e4,
+                       c_radial=500.0, c_axial=300.0, c_tilt=0.2)
+
+    return (
+        brg("bearing1", "driving", "bearing1"),
+        brg("bearing2", "driving", "bearing2"),
+        brg("bearing3", "driven", "bearing3"),
+        brg("bearing4", "driven", "bearing4"),
+    )
+
+
+def _rolling_bearings() -> tuple[BallBearing, ...]:
+    """The catalogue bearings of `centrifuge_rig`, with the reason."""
+    # 20 mm journals in 6204 seats (bore radius 23.5 mm): 6204 deep-groove ball bearings; all
+    # four locate (a spur pair: no axial mesh load); operating clearance ~6 µm (about half the
+    # ISO 5753-1 CN mid value, the interference fits taking the rest, as for the AGB)
+    return tuple(BallBearing(name=f"bearing{i}", shaft="driving" if i <= 2 else "driven",
+                             shaft_node=f"bearing{i}", casing_node=f"bearing{i}",
+                             designation="6204", clearance=6e-6) for i in range(1, 5))
+
+
+def _rig(bearings, name: str, note: str) -> Case:
+    """The rig with the given bearings (everything else is the same in both cases)."""
     # Solid 20 mm shafts, 140 mm long; gear bodies as steel disks from the 10 mm shaft radius
     # to the pitch radius (17 mm and 42 mm), their own face widths.
     driving = Shaft(
@@ -103,17 +134,6 @@ def centrifuge_rig() -> Case:
         n_slices=1,  # spur: every slice would be identical
     )
 
-    # 6204 deep-groove ball bearings, lightly loaded: 1.5e8 N/m radial, 5e7 axial.
-    def brg(name, shaft, node):
-        return Bearing(name, shaft, node, name, k_radial=1.5e8, k_axial=5e7, k_tilt=1e4,
-                       c_radial=500.0, c_axial=300.0, c_tilt=0.2)
-
-    bearings = (
-        brg("bearing1", "driving", "bearing1"),
-        brg("bearing2", "driving", "bearing2"),
-        brg("bearing3", "driven", "bearing3"),
-        brg("bearing4", "driven", "bearing4"),
-    )
     a = (Z1 + Z2) * 2 * MM / 2.0  # 59 mm
     casing = BoxCasing(
         center=(a / 2.0, 0.0, 0.03),
@@ -135,8 +155,8 @@ def centrifuge_rig() -> Case:
     # low-frequency lines in its spectrum (measured; tests/test_experiments.py)
     settings = Settings(duration=0.08, transient=0.04, sample_rate=10240.0, rtol=1e-5, atol=1e-7)
     return Case(
-        name="centrifuge_rig",
-        description=__doc__.strip().splitlines()[0],
+        name=name,
+        description=f"{__doc__.strip().splitlines()[0]} {note}",
         driving_shaft=driving,
         driven_shaft=driven,
         gear_pair=gears,
@@ -145,3 +165,17 @@ def centrifuge_rig() -> Case:
         operating=operating,
         settings=settings,
     )
+
+
+def centrifuge_rig() -> Case:
+    """The centrifuge test rig (docs/reference-cases.md) on four 6204 deep-groove ball
+    bearings (docs/bearings.md)."""
+    return _rig(_rolling_bearings(), "centrifuge_rig",
+                "Rolling bearings: four 6204 deep-groove ball bearings, docs/bearings.md.")
+
+
+def centrifuge_rig_linear() -> Case:
+    """The same rig on linear bearings (constant 6x6 springs standing for the 6204s), kept
+    for comparison with `centrifuge_rig` and for the results recorded with linear bearings."""
+    return _rig(_linear_bearings(), "centrifuge_rig_linear",
+                "Linear bearings (constant 6x6 springs), for comparison with centrifuge_rig.")
