@@ -66,7 +66,7 @@ def main():
     a = ap.parse_args()
     kw = {"duration": a.duration, "transient": a.transient}
     gs = [float(v) for v in a.overloads.split(",")]
-    lin = jg.build(_coarse(jg.cases.agb()))
+    lin = jg.build(_coarse(jg.cases.agb_linear()))
     rol = jg.build(_coarse(jg.cases.agb_rolling()))
     print(f"n_dof {lin.n_dof}; basis: linear {lin.n_modes}, rolling {rol.n_modes} vectors\n")
     print("| overload g | linear s | rolling s | ratio | steps linear | steps rolling |")

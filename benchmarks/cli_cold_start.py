@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-DEFAULT = ["centrifuge_rig", "--mesh-size", "40", "--duration", "0.02", "--transient", "0.01"]
+DEFAULT = ["centrifuge_rig_linear", "--mesh-size", "40", "--duration", "0.02", "--transient", "0.01"]
 
 
 def _run(args: list[str], cache: Path, out: Path) -> float:

@@ -62,7 +62,7 @@ def main():
     ap.add_argument("--metric", default="dte_std")
     args = ap.parse_args()
 
-    case = jg.cases.agb()
+    case = jg.cases.agb_linear()
     case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
     model = jg.build(case)
     man = jg.LevelFlight(5 * jg.G0)

@@ -165,7 +165,7 @@ def worker_prepare(cfg, names):
 
     rec = {}
     for name in names:
-        case = jg.cases.agb() if name == "agb" else jg.cases.centrifuge_rig()
+        case = jg.cases.agb_linear() if name == "agb" else jg.cases.centrifuge_rig_linear()
         mesh = cfg["casing_mesh"] if name == "agb" else cfg["rig_casing_mesh"]
         if mesh is not None:
             case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=mesh))

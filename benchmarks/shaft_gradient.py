@@ -53,7 +53,7 @@ def _numpy_shafts(case, layouts):
 
 def main(duration: float = 0.0035, transient: float = 0.002, accel_g: float = 20.0,
          metric: str = "dte_rms", repeat: int = 3) -> dict:
-    case = jg.cases.agb()
+    case = jg.cases.agb_linear()
     case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
     model = jg.build(case)
     man = jg.LevelFlight(accel_g * jg.G0)

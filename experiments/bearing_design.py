@@ -45,7 +45,7 @@ def main():
     ap.add_argument("--metric", default="dte_std")
     ap.add_argument("--steps", type=int, default=15)
     args = ap.parse_args()
-    case = jg.cases.agb()
+    case = jg.cases.agb_linear()
     if args.quick:
         case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
         envelope = (-50.0, 0.0, 50.0)

@@ -170,7 +170,7 @@ def main(
     """
     log = print if verbose else (lambda *a, **k: None)
     out = OUT if out is None else pathlib.Path(out)
-    case = jg.cases.centrifuge_rig()
+    case = jg.cases.centrifuge_rig_linear()
     if casing_mesh_size is not None:
         case = dataclasses.replace(case, casing=dataclasses.replace(case.casing,
                                                                     mesh_size=casing_mesh_size))

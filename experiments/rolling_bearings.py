@@ -90,7 +90,7 @@ def _statics(model, g):
 def overload(mesh=0.04, duration=0.02, transient=0.01):
     t0 = time.perf_counter()
     rol = jg.build(_coarse(jg.cases.agb_rolling(), mesh))
-    lin = jg.build(_coarse(jg.cases.agb(), mesh))
+    lin = jg.build(_coarse(jg.cases.agb_linear(), mesh))
     gs = np.arange(-50.0, 50.1, 10.0)
     rows, csv = [], []
     for g in gs:

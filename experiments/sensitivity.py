@@ -45,7 +45,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
-    case = jg.cases.agb()
+    case = jg.cases.agb_linear()
     if args.quick:
         case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
         accel_g = np.array([-50.0, 0.0, 50.0])

@@ -74,7 +74,7 @@ def parameters(case) -> dict:
 
 def main(n: int = 128, chunk: int = 32, mesh_size_mm: float = 40.0, duration: float = 0.04,
          transient: float = 0.01, out: pathlib.Path = OUT, seed: int = 2026) -> str:
-    case = jg.cases.agb()
+    case = jg.cases.agb_linear()
     case = dataclasses.replace(case, casing=dataclasses.replace(case.casing,
                                                                 mesh_size=mesh_size_mm * 1e-3))
     model = jg.build(case)

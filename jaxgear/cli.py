@@ -657,9 +657,10 @@ def _cmd_cases(args) -> int:
     from . import cases
     from .casefile import save_case
 
+    width = max(map(len, cases.BUILTIN))
     for name in sorted(cases.BUILTIN):
         c = cases.get(name)
-        print(f"{name:16s} {docs_references(c.description)}")
+        print(f"{name:{width}s} {docs_references(c.description)}")
     if args.save:
         d = pathlib.Path(args.save)
         d.mkdir(parents=True, exist_ok=True)

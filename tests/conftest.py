@@ -1,5 +1,7 @@
 """Test-session set-up: float64, strict rank and dtype promotion, a temporary JAXGEAR_CACHE,
-and session-scoped coarse models of the two built-in cases (shared by all test files).
+and session-scoped coarse models of the two built-in gearboxes on their linear bearings
+(`agb_linear`, `centrifuge_rig_linear`; shared by all test files: the fast tier stays on linear
+models, tests about rolling bearings build their own).
 
 Tiers: the default run (`python -m pytest -n 2`, the README's command) deselects the tests
 marked `slow` (full-size cases, long integrations, the heavy notebook); run them with
@@ -72,10 +74,11 @@ def coarse(case, mesh_size=COARSE_MESH):
 
 @pytest.fixture(scope="session")
 def agb_coarse_case():
-    """The AGB case with a 40 mm casing mesh (102 condensed DOF instead of the full case's)."""
+    """The AGB stage on linear bearings (`agb_linear`) with a 40 mm casing mesh (102 condensed
+    DOF instead of the full case's)."""
     import jaxgear as jg
 
-    return coarse(jg.cases.agb())
+    return coarse(jg.cases.agb_linear())
 
 
 @pytest.fixture(scope="session")
@@ -88,10 +91,10 @@ def agb_coarse(agb_coarse_case):
 
 @pytest.fixture(scope="session")
 def rig_coarse_case():
-    """The centrifuge rig with a 40 mm casing mesh."""
+    """The centrifuge rig on linear bearings (`centrifuge_rig_linear`) with a 40 mm casing mesh."""
     import jaxgear as jg
 
-    return coarse(jg.cases.centrifuge_rig())
+    return coarse(jg.cases.centrifuge_rig_linear())
 
 
 @pytest.fixture(scope="session")

@@ -41,7 +41,7 @@ def test_theta_z_free_by_default_case_data():
     # the bearing built from case data carries no torsion (docs/bearings.md: θz free)
     import jaxgear as jg
 
-    for case in (jg.cases.agb(), jg.cases.centrifuge_rig()):
+    for case in (jg.cases.agb_linear(), jg.cases.centrifuge_rig_linear()):
         for br in case.bearings:
             assert br.k_torsion == 0.0
 

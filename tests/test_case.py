@@ -25,6 +25,66 @@ def test_builtin_round_trip_exact(name, tmp_path):
     assert p.read_text().startswith("jaxgear_version = 1\n")
 
 
+def test_builtin_case_files_load_equal():
+    # jaxgear/cases/NAME.toml for every built-in case, written by save_case (`jaxgear cases
+    # --save jaxgear/cases`): each loads back equal to its factory
+    files = sorted(p.stem for p in (ROOT / "jaxgear" / "cases").glob("*.toml"))
+    assert files == sorted(jg.cases.BUILTIN)
+    for name in files:
+        assert load_case(ROOT / "jaxgear" / "cases" / f"{name}.toml") == jg.cases.get(name), name
+
+
+def _bearing_seat(case, b):
+    """(journal diameter at the bearing's shaft node, casing bore diameter) of bearing `b`."""
+    shaft = case.driving_shaft if b.shaft == "driving" else case.driven_shaft
+    z = next(n.z for n in shaft.nodes if n.name == b.shaft_node)
+    start = 0.0
+    for seg in shaft.segments:
+        if start <= z <= start + seg.length:
+            break
+        start += seg.length
+    i = [x.name for x in case.bearings].index(b.name)
+    return seg.d_outer, 2.0 * case.casing.bore_radii[i]
+
+
+def test_builtin_cases_have_rolling_bearings_sized_to_their_journals():
+    from jaxgear.bearing_catalogue import lookup
+
+    expected = {"agb": ("6208", "NU208", "NU210", "6210"), "centrifuge_rig": ("6204",) * 4}
+    for name, designations in expected.items():
+        rolling, linear = jg.cases.get(name), jg.cases.get(f"{name}_linear")
+        assert rolling.name == name and linear.name == f"{name}_linear"
+        assert tuple(b.designation for b in rolling.bearings) == designations
+        assert all(isinstance(b, jg.BallBearing if d[0] == "6" else jg.RollerBearing)
+                   for b, d in zip(rolling.bearings, designations, strict=True))
+        assert all(type(b) is jg.Bearing for b in linear.bearings)
+        assert all(b.clearance > 0 for b in rolling.bearings)  # operating clearance, no preload
+        # sized to the journals: the catalogue bore is the shaft's diameter at the bearing
+        # node, the outer diameter the casing's bore
+        for b in rolling.bearings:
+            d, D = lookup(b.designation)["d"], lookup(b.designation)["D"]
+            assert _bearing_seat(rolling, b) == pytest.approx((d, D), rel=1e-12), (name, b.name)
+        # the same gearbox otherwise: only the bearings, the name and the description differ
+        same = dataclasses.replace(linear, name=name, description=rolling.description,
+                                   bearings=rolling.bearings)
+        assert same == rolling
+        assert "Rolling bearings" in rolling.description
+        assert "Linear bearings" in linear.description
+        # the *_rolling names are aliases of the built-in cases
+        alias = jg.cases.get(f"{name}_rolling")
+        assert jg.cases.ALIASES[alias.name] == name
+        assert dataclasses.replace(alias, name=name, description=rolling.description) == rolling
+
+
+def test_builtin_linear_cases_keep_the_recorded_bearings():
+    # the springs every recorded linear-bearing result used (tests/data/, benchmarks/README.md,
+    # experiments/README.md): AGB 5e8 N/m radial, the rig 1.5e8 N/m
+    for name, k_r, k_a, k_t in (("agb_linear", 5e8, 2e8, 5e4),
+                                ("centrifuge_rig_linear", 1.5e8, 5e7, 1e4)):
+        for b in jg.cases.get(name).bearings:
+            assert (b.k_radial, b.k_axial, b.k_tilt, b.k_torsion) == (k_r, k_a, k_t, 0.0), name
+
+
 def test_round_trip_awkward_values(tmp_path):
     # values whose mm / um / deg conversions do not divide back exactly, and odd strings
     case = jg.cases.centrifuge_rig()
@@ -57,7 +117,7 @@ def test_reference_page_is_current():
 
 
 def _write_modified(tmp_path, old, new):
-    text = case_to_toml(jg.cases.centrifuge_rig())
+    text = case_to_toml(jg.cases.centrifuge_rig_linear())  # linear bearings: k_radial etc.
     assert old in text
     p = tmp_path / "bad.toml"
     p.write_text(text.replace(old, new, 1))
@@ -85,7 +145,7 @@ def _write_modified(tmp_path, old, new):
         ("load_factor_g = [0.0, 0.0, 0.0]", 'load_factor_g = ["x", 0, 0]', r"operating\.load_factor_g\[0\] = 'x': expected a number$"),
         ("load_factor_g = [0.0, 0.0, 0.0]", "load_factor_g = 5", r"operating\.load_factor_g = 5: expected a list$"),
         ("jaxgear_version = 1", "jaxgear_version = 7", r"jaxgear_version = 7 is not supported"),
-        ('name = "centrifuge_rig"', 'name = "centrifuge_rig"\ncolour = "red"', r"unknown field\(s\) \['colour'\] in Case"),
+        ('name = "centrifuge_rig_linear"', 'name = "centrifuge_rig_linear"\ncolour = "red"', r"unknown field\(s\) \['colour'\] in Case"),
         ('type = "box"', 'type = "Sphere"', r"casing\.type: unknown casing type 'Sphere'; known types are 'box', 'matrix', 'mesh'"),
         ('type = "box"', 'type = "Box"', r"casing\.type: unknown casing type 'Box'; .* \(did you mean 'box'\?\)$"),
         ('type = "linear"', 'type = "lineer"', r"bearings\[0\]\.type: unknown bearing type 'lineer'; known types are .*'linear'.* \(did you mean 'linear'\?\)"),
@@ -175,7 +235,7 @@ def test_new_spec_type_defined_outside_the_package_is_readable():
 def test_floating_bearings_and_rigid_casing_load_from_toml(tmp_path):
     # the locating/floating arrangement on rigid ground, with a third bearing on the driving
     # shaft: any number of bearings per shaft, written by hand as a user would
-    text = case_to_toml(jg.cases.centrifuge_rig())
+    text = case_to_toml(jg.cases.centrifuge_rig_linear())
     data = tomllib.loads(text)
     b = data["bearings"]
     b[1]["k_axial_N_per_m"] = 0  # floating
@@ -209,7 +269,7 @@ def test_floating_bearings_and_rigid_casing_load_from_toml(tmp_path):
     ],
 )
 def test_bearing_set_validation(change, match):
-    case = jg.cases.centrifuge_rig()
+    case = jg.cases.centrifuge_rig_linear()
     with pytest.raises(CaseError, match=match):
         dataclasses.replace(case, bearings=change(case.bearings))
 

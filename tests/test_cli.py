@@ -92,7 +92,7 @@ def test_run_builtin_end_to_end_twice_cached_and_no_stale_files(tmp_path, cache_
     (tmp_path / "res" / "notes.txt").write_text("mine")  # not jaxgear's: kept
     (tmp_path / "res" / "sweep_mesh.png").write_text("stale")  # as if from an earlier sweep
     (tmp_path / "res" / ".jaxgear-outputs").write_text("sweep_mesh.png\n")
-    args = ["run", "centrifuge_rig", "--overload", "-5", "--out", "res", *SHORT]
+    args = ["run", "centrifuge_rig_linear", "--overload", "-5", "--out", "res", *SHORT]
     t0 = time.perf_counter()
     r = _run(args, tmp_path, cache_dir)
     t1 = time.perf_counter()
@@ -124,7 +124,7 @@ def test_sweep_example_case_end_to_end(tmp_path, cache_dir):
 
 
 def _bad(tmp_path, old, new, case=None):
-    text = case_to_toml(case or jg.cases.centrifuge_rig())
+    text = case_to_toml(case or jg.cases.centrifuge_rig_linear())
     assert old in text
     (tmp_path / "bad.toml").write_text(text.replace(old, new, 1))
     return "bad.toml"
@@ -133,14 +133,14 @@ def _bad(tmp_path, old, new, case=None):
 def _mesh_case(path):
     import dataclasses
 
-    rig = jg.cases.centrifuge_rig()
+    rig = jg.cases.centrifuge_rig_linear()
     casing = jg.MeshCasing(path=path, bore_node_sets=("b1", "b2", "b3", "b4"),
                            measurement_node_set="accel", fixed_node_set="feet")
     return dataclasses.replace(rig, casing=casing)
 
 
 MODS = {
-    "BAD": ('name = "centrifuge_rig"', 'name = "centrifuge_rig"\ncolour = "red"', None),
+    "BAD": ('name = "centrifuge_rig_linear"', 'name = "centrifuge_rig_linear"\ncolour = "red"', None),
     "UNIT": ("speed_rpm = 1500.0", "speed_rps = 25.0", None),
     "TYPE": ("power_kW = ", 'power_kW = "lots"\n# ', None),
     "GEOM": ("teeth1 = 17", "teeth1 = 5", None),
@@ -242,11 +242,11 @@ def test_jaxgear_warnings_printed_once(capsys):
 def test_validity_guards_exit_3_one_line_no_output(tmp_path, cli_main, overload, label):
     # far outside the model's range: a one-line solver failure naming the overload and the
     # quantity, exit 3, no output folder, and nothing non-finite ever written
-    code, out, err = cli_main("run", "centrifuge_rig", "--overload", overload, "--out", "o",
+    code, out, err = cli_main("run", "centrifuge_rig_linear", "--overload", overload, "--out", "o",
                               *SHORT)
     lines = err.strip().splitlines()
     assert code == 3, err
-    assert lines[-1].startswith(f"jaxgear: error: built-in case 'centrifuge_rig': solver failure "
+    assert lines[-1].startswith(f"jaxgear: error: built-in case 'centrifuge_rig_linear': solver failure "
                                 f"at overload {label} g: the "), err
     assert any(q in lines[-1] for q in ("centre-distance offset", "centre distance",
                                         "non-finite", "negative")), err
@@ -340,7 +340,7 @@ def test_load_factor_vector_against_overload(tmp_path, cli_main):
     runs = {}
     for name, flags in (("g0", ["--overload", "0"]), ("g1", ["--load-factor", "1,0,0"]),
                         ("z5", ["--load-factor", "0,0,5"])):
-        code, _, err = cli_main("run", "centrifuge_rig", *flags, "--out", name, "--quiet",
+        code, _, err = cli_main("run", "centrifuge_rig_linear", *flags, "--out", name, "--quiet",
                                 *SHORT)
         assert code == 0, err
         runs[name] = sums(name)

@@ -25,7 +25,7 @@ SETTINGS = {"duration": 2 / 575.0, "transient": 0.002, "sample_rate": 25600.0,
 
 
 def _case():
-    case = jg.cases.agb()
+    case = jg.cases.agb_linear()
     return dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
 
 

@@ -23,7 +23,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 SPEC = """
 [study]
-case = "agb"
+case = "agb_linear"
 mesh_size_mm = 40
 overloads_g = [-40, 20]
 n = 4

@@ -265,7 +265,7 @@ def test_level_flight_shape_checked_under_tracing():
 
 
 def test_build_in_float32_stops_with_one_line():
-    code = "import jaxgear as jg; jg.build(jg.cases.centrifuge_rig())"
+    code = "import jaxgear as jg; jg.build(jg.cases.centrifuge_rig_linear())"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False,
                        env={"JAX_ENABLE_X64": "0", "PATH": "", "PYTHONPATH": ":".join(sys.path)})
     assert r.returncode != 0

@@ -18,7 +18,7 @@ SCRIPT = textwrap.dedent("""
     jax.config.update("jax_enable_x64", True)
     import numpy as np, jaxgear as jg
     from jaxgear.study import as_float32
-    case = jg.cases.agb()
+    case = jg.cases.agb_linear()
     case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
     m = jg.build(case)
     q64, r64 = jg.static_equilibrium(m, jg.LevelFlight(0.0), throw=False)

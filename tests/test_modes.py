@@ -181,7 +181,7 @@ def test_cli_modes_writes_table_and_figures(tmp_path, capsys):
     from jaxgear.cli import main
 
     out = tmp_path / "m"
-    assert main(["modes", "agb", "--mesh-size", "40", "--max-frequency", "3000",
+    assert main(["modes", "agb_linear", "--mesh-size", "40", "--max-frequency", "3000",
                  "--campbell", "500:6000:1100", "--out", str(out), "--quiet"]) == 0
     assert {"modes.csv", "modes.nc", "campbell.png", "mode_energy.png"} <= {
         p.name for p in out.iterdir()}

@@ -2,7 +2,9 @@
 (tests/data/, written by the code at 8e3cf2a) are reproduced.
 
 **Inputs.** The cases are read from the saved TOML files, so a later change of the built-in
-case defaults does not move the reference. Where a default changed after the recording, the
+case defaults does not move the reference. They are the linear-bearing cases (`agb_linear`,
+`centrifuge_rig_linear`; the built-in `agb` and `centrifuge_rig` now carry rolling-element
+bearings), checked below. Where a default changed after the recording, the
 saved file states the old value explicitly: the tooth-stiffness bore, for which the old model
 used half the root radius as the gear-body inner radius, so `bore_diameter{1,2}_mm` is the
 root radius r_f of that code to the last bit (AGB 45.286623317542817 / 120.08532735217131 mm,
@@ -52,6 +54,23 @@ def _mismatches(ref: dict, summary: dict, rtol: float = 1e-9, names=None) -> lis
         if not err <= rtol:
             bad.append(f"{name}: relative error {err:.2e}")
     return bad
+
+
+def test_reference_cases_are_the_linear_bearing_cases():
+    # the recorded cases carry the linear bearings of agb_linear / centrifuge_rig_linear, and
+    # their layout (the files write their own decimals: a node at 103 mm is 0.103 there, the
+    # factory's 103 * 1e-3 one bit off, so positions are compared to round-off)
+    for file, name in (("agb_coarse_reference_case.toml", "agb_linear"),
+                       ("agb_reference_case.toml", "agb_linear"),
+                       ("rig_reference_case.toml", "centrifuge_rig_linear")):
+        ref, case = jg.load_case(DATA / file), jg.cases.get(name)
+        assert ref.bearings == case.bearings, file
+        assert all(type(b) is jg.Bearing for b in ref.bearings), file
+        for which in ("driving_shaft", "driven_shaft"):
+            r, c = getattr(ref, which), getattr(case, which)
+            assert [n.name for n in r.nodes] == [n.name for n in c.nodes], file
+            np.testing.assert_allclose([n.z for n in r.nodes], [n.z for n in c.nodes], rtol=1e-15)
+            assert r.segments == c.segments and r.disks == c.disks, file
 
 
 def test_coarse_agb_simulate_matches_the_reference():

@@ -140,7 +140,7 @@ def test_labelled_results(reverse):
 
 
 def test_parameter_mapping(model, maneuver):
-    case = jg.cases.agb()
+    case = jg.cases.agb_linear()
     p = sens.get_parameters(model, maneuver, ("mesh.damping_ratio", "bearing2.k_radial",
                                                "bearing2.k_tilt", "overload"))
     # ζ recovered from c_m = 2 ζ sqrt(k̄ m_e) with the build's inertias (docs/gear-mesh.md#time-varying-mesh-stiffness)

@@ -205,7 +205,7 @@ def test_cli_speed_sweep_writes_table_and_figure(tmp_path):
     from jaxgear.cli import main
 
     out = tmp_path / "s"
-    assert main(["speed-sweep", "agb", "--mesh-size", "40", "--rpm", "1400,1500",
+    assert main(["speed-sweep", "agb_linear", "--mesh-size", "40", "--rpm", "1400,1500",
                  "--out", str(out), "--quiet"]) == 0
     assert {"speed_sweep.csv", "speed_sweep.nc", "speed_sweep.png"} <= {
         p.name for p in out.iterdir()}

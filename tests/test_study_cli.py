@@ -17,7 +17,7 @@ from jaxgear.study import read_spec
 
 SPEC = """
 [study]
-case = "agb"
+case = "agb_linear"
 mesh_size_mm = 40
 overloads_g = [-50, 50]
 n = 2
@@ -73,7 +73,7 @@ def test_read_spec_converts_units_and_paths(tmp_path):
     (("seed = 4", "seeds = 4"), r"unknown key\(s\) study.seeds"),
     (("unit = \"um\"\n\n[parameters.\"mesh.mesh", "unit = \"furlong\"\n\n[parameters.\"mesh.mesh"),
      r"unit = 'furlong'"),
-    (("case = \"agb\"", "case = \"nope.toml\""), r"study.case = 'nope.toml' is neither a built-in"),
+    (("case = \"agb_linear\"", "case = \"nope.toml\""), r"study.case = 'nope.toml' is neither a built-in"),
 ])
 def test_spec_errors_are_one_line_naming_the_key(tmp_path, edit, match):
     f = tmp_path / "s.toml"

@@ -300,7 +300,7 @@ def test_sharded_gearbox_sweep_equals_unsharded(tmp_path):
         import jax.numpy as jnp
         import numpy as np
         import jaxgear as jg
-        case = jg.cases.agb()
+        case = jg.cases.agb_linear()
         case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
         model = jg.build(case)
         sim = dict(duration=0.0015, transient=0.0015, sample_rate=25600.0)
