@@ -74,6 +74,10 @@ def test_builtin_cases_have_rolling_bearings_sized_to_their_journals():
         alias = jg.cases.get(f"{name}_rolling")
         assert jg.cases.ALIASES[alias.name] == name
         assert dataclasses.replace(alias, name=name, description=rolling.description) == rolling
+    # the command line's default case (`jaxgear run` with no case) is the rolling-bearing AGB
+    from jaxgear import cli
+
+    assert cli._parser().parse_args(["run"]).case == "agb"
 
 
 def test_builtin_linear_cases_keep_the_recorded_bearings():
