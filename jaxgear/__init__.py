@@ -100,8 +100,8 @@ _EXPORTS: dict[str, str] = {
     "steady_state": ".steady",
     "speed_sweep": ".steady",
     "Train": ".train",
-    "build_train": ".train",
-    "load_train": ".train",
+    "build_train": "._build",
+    "load_train": ".casefile",
 }
 
 # subpackages and modules reachable as attributes (`jg.cases.agb()`, `jg.metrics`, ...)
@@ -227,6 +227,7 @@ sys.modules[__name__].__class__ = _Package
 if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from . import cases as cases
     from ._build import build as build
+    from ._build import build_train as build_train
     from .bearing import AbstractBearing as AbstractBearing
     from .bearing import LinearBearing as LinearBearing
     from .case import BallBearing as BallBearing
@@ -250,6 +251,7 @@ if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from .case import Shaft as Shaft
     from .case import ShaftSegment as ShaftSegment
     from .casefile import load_case as load_case
+    from .casefile import load_train as load_train
     from .casefile import save_case as save_case
     from .design import AbstractConstraint as AbstractConstraint
     from .design import BearingLife as BearingLife
@@ -303,6 +305,4 @@ if TYPE_CHECKING:  # what the table above provides, for type checkers and IDEs
     from .sweep import sweep as sweep
     from .sweep import sweep_parameter as sweep_parameter
     from .train import Train as Train
-    from .train import build_train as build_train
-    from .train import load_train as load_train
     from .units import G0 as G0

@@ -224,7 +224,7 @@ def _load(spec: str):
         raise CLIError(f"{spec}: is a folder, expected a case file (.toml)")
     import tomllib
 
-    from .train import load_train
+    from .casefile import load_train
 
     try:  # a gear-train file (docs/gear-trains.md) has meshes; load_case reports bad TOML
         with open(path, "rb") as fh:

@@ -111,7 +111,7 @@ class Gearbox(eqx.Module):
     - `case`: the :class:`jaxgear.Case` the model was built from (static; outputs carry its
       text). A `tree_at` on the model does not change it.
 
-    A gear train (:func:`jaxgear.train.build_train`, docs/gear-trains.md) fills the fields
+    A gear train (:func:`jaxgear.build_train`, docs/gear-trains.md) fills the fields
     below as well; a two-shaft case leaves them at their defaults. `mesh`, `mesh_dofs`,
     `teeth`, `f_mesh`, `f_shaft1`, `f_shaft2` are then those of the train's first mesh, and
     `substructures` holds every shaft (in the train's order), then the casing.

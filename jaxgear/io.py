@@ -333,8 +333,8 @@ def _histories(res, batched: bool) -> dict[str, tuple[tuple[str, ...], np.ndarra
 def _case_attrs(case) -> dict[str, Any]:
     if case is None:
         return {}
-    from .casefile import case_to_toml
-    from .train import Train, train_to_toml
+    from .casefile import case_to_toml, train_to_toml
+    from .train import Train
 
     if isinstance(case, Train):  # a gear train: its train file text
         return {"case_name": case.name, "case_toml": train_to_toml(case)}

@@ -43,6 +43,7 @@ __all__ = [
     "model_summary_names",
     "n_bearings_of",
     "peak_to_peak",
+    "per_mesh_name",
     "rms",
     "sample_rate_of",
     "spectral_peaks",
@@ -337,7 +338,7 @@ def summary_names(n_bearings: int = 4, *, mesh_names: tuple[str, ...] = (),
         + [f"bearing{i}_angle_deg" for i in b]
         + [f"bearing{i}_radial_p2p" for i in b]
         + list(_OTHER_NAMES)
-        + [_per_mesh(m, n) for m in mesh_names for n in MESH_METRIC_NAMES]
+        + [per_mesh_name(m, n) for m in mesh_names for n in MESH_METRIC_NAMES]
         + [_per_bearing(nm, n) for nm in bearing_names for n in BEARING_METRIC_NAMES]
     )
 
@@ -456,7 +457,7 @@ MESH_METRIC_NAMES: tuple[str, ...] = (
 )
 
 
-def _per_mesh(mesh: str, name: str) -> str:
+def per_mesh_name(mesh: str, name: str) -> str:
     """The per-mesh name of mesh metric `name`: `mesh_<mesh>_dte_rms`, `mesh_<mesh>_force_normal_mean`."""
     return f"mesh_{mesh}_{name.removeprefix('mesh_')}"
 
@@ -552,7 +553,7 @@ def summarize(res, model=None, *, bearing_names=None) -> dict[str, Float[Array, 
         for name, mk, fk in zip(names, meshes, res.mesh_frequencies):
             one: dict[str, Array] = {}
             _mesh_metrics(one, mk, ts, fk)
-            out.update({_per_mesh(name, n): v for n, v in one.items()})
+            out.update({per_mesh_name(name, n): v for n, v in one.items()})
     if bearing_names is None:
         bearing_names = tuple(getattr(res, "bearing_names", ()) or ())
         if not bearing_names and model is not None:

@@ -470,7 +470,7 @@ def sweep_figures(sweep, *, title: str = "", bearing_names: Sequence[str] | None
     (its `mesh_<name>_...` metric; legend in the first panel).
     """
     from .io import summary_label
-    from .metrics import MESH_METRIC_NAMES, _per_mesh, mesh_names_of
+    from .metrics import MESH_METRIC_NAMES, mesh_names_of, per_mesh_name
 
     figs = {}
     fig, axes = _grid(1, 1, f"{title} bearing loads against overload".strip(), width=6.4,
@@ -484,7 +484,7 @@ def sweep_figures(sweep, *, title: str = "", bearing_names: Sequence[str] | None
     first = True
     for name, ax in zip(_SWEEP_PANELS, axes.ravel()):
         if meshes and name in MESH_METRIC_NAMES:
-            ys = [np.asarray(sweep.summary[_per_mesh(m, name)]) for m in meshes]
+            ys = [np.asarray(sweep.summary[per_mesh_name(m, name)]) for m in meshes]
             unit, fac = _display(_summary_kind(name),
                                  np.concatenate([np.atleast_1d(y) for y in ys]))
             for m, y in zip(meshes, ys):

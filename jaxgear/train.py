@@ -4,10 +4,10 @@ A :class:`Train` describes a gearbox as a graph: shafts (each a stepped Timoshen
 its disks, nodes and named gears), meshes between gears on different shafts, the bearings
 (any number per shaft, each naming its shaft), the casing, the power input and the loaded
 outputs. :meth:`Train.from_case` reads a two-shaft :class:`jaxgear.Case` as a one-mesh train;
-:func:`build_train` assembles the model (a :class:`jaxgear.Gearbox` with every shaft and mesh)
+:func:`jaxgear.build_train` assembles the model (a :class:`jaxgear.Gearbox` with every shaft and mesh)
 that `jaxgear.static_equilibrium` and `jaxgear.simulate` solve.
 
-Everything is SI (m, kg, s, N, rad); a train *file* (TOML, :func:`load_train`) writes the
+Everything is SI (m, kg, s, N, rad); a train *file* (TOML, :func:`jaxgear.load_train`, in :mod:`jaxgear.casefile`) writes the
 unit as a key suffix, like a case file (docs/case-file.md). Validation happens at
 construction and raises :class:`jaxgear.CaseError` with one line naming the field
 (``Train.meshes[1].gear_b = 'idler': ...``; in a file ``meshes[1].gear_b = ...``).
@@ -29,11 +29,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import pathlib
 import re
 from collections import deque
 from dataclasses import dataclass
 
+from ._fields import check_finite as _finite
+from ._fields import check_nonneg as _nonneg
+from ._fields import coerce_floats as _coerce_floats
+from ._fields import raise_field_error as _err
+from ._fields import unit_field as _f
 from .case import (
     BearingSpec,
     Case,
@@ -43,11 +47,6 @@ from .case import (
     Operating,
     Settings,
     Shaft,
-    _coerce_floats,
-    _err,
-    _f,
-    _finite,
-    _nonneg,
 )
 
 __all__ = [
@@ -58,11 +57,7 @@ __all__ = [
     "TrainLayout",
     "TrainMesh",
     "TrainShaft",
-    "build_train",
-    "load_train",
     "operating_centre_distance",
-    "train_from_dict",
-    "train_to_toml",
 ]
 
 #: tolerance of the layout checks (a given shaft position, a closed loop of meshes), m
@@ -510,203 +505,3 @@ class Train:
             settings=case.settings,
             description=case.description,
         )
-
-
-# ---------------------------------------------------------------------- train files
-
-
-def train_from_dict(data: dict, where: str = "train") -> Train:
-    """A :class:`Train` from a dict in engineering units (the TOML layout of a train file).
-
-    A dict in the two-shaft case layout (with a `gear_pair` table) is read as a case and
-    turned into its one-mesh train (:meth:`Train.from_case`).
-    """
-    from .casefile import FORMAT_VERSION, _from_dict, _prefix, case_from_dict
-
-    if "gear_pair" in data:
-        return Train.from_case(case_from_dict(data, where))
-    data = dict(data)
-    version = data.pop("jaxgear_version", None)
-    if version != FORMAT_VERSION:
-        raise CaseError(f"{_prefix(where)}jaxgear_version = {version!r}: expected "
-                        f"{FORMAT_VERSION}")
-    try:
-        return _from_dict(Train, data, "")
-    except CaseError as e:
-        if not where:
-            raise
-        raise CaseError(f"{where}: {e}") from None
-
-
-def train_to_toml(train: Train) -> str:
-    """The train file text of `train` (exact for every value; :func:`train_from_dict` of its
-    TOML gives `train` back)."""
-    from .casefile import FORMAT_VERSION, _to_toml_value, _toml_dumps
-
-    return _toml_dumps({"jaxgear_version": FORMAT_VERSION, **_to_toml_value(train)})
-
-
-def load_train(path: str | pathlib.Path) -> Train:
-    """Read a train file (TOML; or a two-shaft case file, as its one-mesh train)."""
-    import tomllib
-
-    path = pathlib.Path(path)
-    with open(path, "rb") as f:
-        data = tomllib.load(f)
-    return train_from_dict(data, str(path))
-
-
-# ---------------------------------------------------------------------- the build
-
-
-def build_train(train: Train, *, cache_dir: str | pathlib.Path | None = None):
-    """Build the condensed model of a gear train: a :class:`jaxgear.Gearbox` holding every
-    shaft (in the train's order, then the casing) and every mesh (docs/gear-trains.md).
-
-    The first mesh is the model's `mesh` (it carries `speed` and `f_mesh`); the others are
-    `extra_meshes`, each a mesh element on its own 12 DOFs, evaluated by the same loop over
-    nonlinear elements; the static equilibrium solves all meshes together, and the Ritz
-    basis holds a static correction vector per mesh. For a one-mesh train the model equals
-    `jaxgear.build` of the case (tests/test_train_assembly.py).
-
-    **Returns:** the `Gearbox`; its `case` is `train`.
-    """
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
-    from . import _build as B
-    from .gearbox import Gearbox
-
-    if not jax.config.jax_enable_x64:
-        raise RuntimeError("jaxgear.build_train: JAX is in float32 mode; jaxgear needs float64: "
-                           "call jax.config.update('jax_enable_x64', True) before building")
-    if not isinstance(train, Train):
-        raise CaseError(f"build_train: expected a jaxgear.train.Train, got {type(train).__name__}")
-    geoms = [B._pair_geometry(m.pair, f"meshes[{k}].pair") for k, m in enumerate(train.meshes)]
-    lay = train.layout(tuple(float(g.a_w) for g in geoms))
-    phases = train.mesh_phases(tuple(float(g.a_w) for g in geoms))
-    shafts = tuple(
-        B._with_modulus(B._condense(s, s.name, (*lay.positions[i], s.z_start), f"shafts[{i}]"),
-                        s.material.E)
-        for i, s in enumerate(train.shafts))
-    names = [s.name for s in train.shafts]
-    bore = []
-    for b in train.bearings:
-        s = shafts[names.index(b.shaft)]
-        bore.append(tuple(float(v) for v in np.asarray(s.node_positions[s.node_index(b.shaft_node)])))
-    from .fe.casing import casing_superelement
-
-    try:
-        casing = casing_superelement(train.casing, bore_centers=bore,
-                                     bore_names=tuple(b.casing_node for b in train.bearings),
-                                     cache_dir=cache_dir)
-    except ValueError as e:
-        raise CaseError(f"casing: {e}") from None
-    subs = shafts if casing is None else (*shafts, casing)
-    offsets = tuple(int(v) for v in np.cumsum([0] + [s.n_dof for s in subs])[:-1])
-    n_sh = len(shafts)
-
-    def gdofs(sub_i, node):
-        return tuple(int(offsets[sub_i] + d) for d in subs[sub_i].dofs(node))
-
-    op = train.operating
-    omega = op.speed
-    spin = [omega * r for r in lay.ratios]
-    bearings = []
-    for b in train.bearings:
-        if casing is None:
-            casing_dofs = None
-        elif b.casing_node not in casing.node_names:
-            raise CaseError(f"bearing {b.name!r}: casing has no node {b.casing_node!r}; "
-                            f"casing nodes are {casing.node_names}")
-        else:
-            casing_dofs = gdofs(n_sh, b.casing_node)
-        si = names.index(b.shaft)
-        el = b.element(shaft_dofs=gdofs(si, b.shaft_node), casing_dofs=casing_dofs)
-        bearings.append(el.with_shaft_speed(spin[si]))
-    Ip = [B._polar_inertia(s) for s in shafts]
-    elements, dofs = [], []
-    for k, (m, geom) in enumerate(zip(train.meshes, geoms)):
-        ia, ib = lay.mesh_shafts[k]
-        (_, ga), (_, gb) = train.gear(m.gear_a), train.gear(m.gear_b)
-        sa, sb = train.shafts[ia], train.shafts[ib]
-        za = next(n.z for n in sa.nodes if n.name == ga.node)
-        zb = next(n.z for n in sb.nodes if n.name == gb.node)
-        where = f"meshes[{k}].pair"
-        gp = m.pair
-        da_max = B.DA_MAX_MODULES * gp.module_n
-        r_int = (None if gp.stiffness_model == "iso6336" else
-                 B._pair_bore_radii(gp, geom, (sa, za), (sb, zb), where))
-        # the driving gear's torque is along its spin: the drive flank of a gear turning
-        # about −z is the element's reverse flank (docs/gear-trains.md#flanks)
-        mesh = B._pair_mesh(gp, geom, r_int, omega1=spin[ia], gamma=gp.position_angle,
-                            flank=1 if lay.ratios[ia] > 0 else -1, I1=Ip[ia], I2=Ip[ib],
-                            da_max=da_max, where=where, phase0=phases[k])
-        elements.append(B._mesh_element(gp, geom, mesh, da_max))
-        dofs.append(gdofs(ia, ga.node) + gdofs(ib, gb.node))
-    i_in = names.index(train.input_shaft)
-    input_dofs = gdofs(i_in, train.shafts[i_in].node("power_input").name)
-
-    def out_dofs(o):
-        s = train.shafts[names.index(o.shaft)]
-        return gdofs(names.index(o.shaft), o.node or s.node("power_output").name)
-
-    reac = train.reaction_output
-    i_out = names.index(reac.shaft)
-    output_dofs = out_dofs(reac)
-    loads = [o for o in train.outputs if o is not reac]
-    if casing is None:
-        meas_dofs = None
-    else:
-        meas = [n for n, k in zip(casing.node_names, casing.node_kinds) if k == "measurement"]
-        if not meas:
-            raise CaseError("casing: no condensation node of kind 'measurement'")
-        meas_dofs = gdofs(n_sh, meas[0])
-    # load coupling damping from its damping ratio and the whole train's inertia reflected to
-    # the reaction output's shaft
-    r_out = lay.ratios[i_out]
-    J_out = Ip[i_out] + sum(Ip[i] * (1.0 / (r_out / lay.ratios[i])) ** 2
-                            for i in range(n_sh) if i != i_out)
-    c_load = 2.0 * op.load_damping_ratio * math.sqrt(op.load_stiffness * J_out)
-    z1, z2 = train.meshes[0].pair.teeth1, train.meshes[0].pair.teeth2
-    f1 = omega / (2 * math.pi)
-    st = train.settings
-    prelim = Gearbox(
-        substructures=subs,
-        offsets=offsets,
-        bearings=tuple(bearings),
-        mesh=elements[0],
-        mesh_dofs=dofs[0],
-        input_dof=input_dofs[5],
-        output_dof=output_dofs[5],
-        measurement_dofs=meas_dofs,
-        node_dofs={"power_input": input_dofs, "power_output": output_dofs,
-                   **{f"output_{o.name}": out_dofs(o) for o in train.outputs}},
-        power=jnp.asarray(op.power),
-        load_stiffness=jnp.asarray(op.load_stiffness),
-        load_damping=jnp.asarray(c_load),
-        teeth=(int(z1), int(z2)),
-        modal_damping_ratio=jnp.asarray(st.modal_damping_ratio),
-        basis=jnp.zeros((1, 1)),
-        basis_omega=jnp.zeros(1),
-        f_mesh=z1 * f1,
-        f_shaft1=f1,
-        f_shaft2=f1 * z1 / z2,
-        settings=st,
-        name=train.name,
-        case=train,
-        extra_meshes=tuple(elements[1:]) or None,
-        extra_mesh_dofs=tuple(dofs[1:]),
-        mesh_names=tuple(m.name for m in train.meshes),
-        mesh_frequencies=tuple(
-            m.pair.teeth1 * abs(omega * lay.ratios[lay.mesh_shafts[k][0]]) / (2 * math.pi)
-            for k, m in enumerate(train.meshes)),
-        shaft_ratios=tuple(lay.ratios),
-        mesh_speed_ratios=tuple(lay.ratios[a] for a, _ in lay.mesh_shafts),
-        load_dofs=tuple(out_dofs(o)[5] for o in loads),
-        load_ratios=tuple(lay.ratios[names.index(o.shaft)] for o in loads),
-        load_powers=jnp.asarray([o.power for o in loads]) if loads else None,
-    )
-    basis, w = B.ritz_basis(prelim, st.cutoff_frequency)
-    return dataclasses.replace(prelim, basis=jnp.asarray(basis), basis_omega=jnp.asarray(w))

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import jaxgear as jg
-from jaxgear.train import Train, build_train
+from jaxgear import build_train
+from jaxgear.train import Train
 
 
 def _rigid(case, **gp):

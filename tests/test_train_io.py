@@ -45,8 +45,8 @@ def _small_idler():
 def test_cli_run_train_file(tmp_path):
     """Measured ~40 s on the shared 2-core machine (rigid-ground idler train, ISO stiffness,
     a CLI run of its train file, with its figures)."""
+    from jaxgear.casefile import train_to_toml
     from jaxgear.cli import main
-    from jaxgear.train import train_to_toml
 
     t = _small_idler()
     f = tmp_path / "idler.toml"

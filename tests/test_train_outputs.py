@@ -8,8 +8,8 @@ import pytest
 from _train_fixtures import two_stage_train
 
 import jaxgear as jg
+from jaxgear import build_train
 from jaxgear.metrics import _OTHER_NAMES, MESH_METRIC_NAMES, amplitude_at, summary_names
-from jaxgear.train import build_train
 
 
 def test_per_mesh_summary_names():

@@ -14,10 +14,11 @@ import pytest
 from _train_fixtures import idler_train, pair
 from scipy.optimize import brentq
 
+from jaxgear import build_train
 from jaxgear.case import CaseError
 from jaxgear.gear.mesh import HarmonicMeshStiffness
 from jaxgear.gear.runtime import RuntimeMesh
-from jaxgear.train import TrainMesh, build_train, operating_centre_distance
+from jaxgear.train import TrainMesh, operating_centre_distance
 
 
 def _frac(x):

@@ -8,7 +8,7 @@ import jax
 import pytest
 from _train_fixtures import idler_train
 
-from jaxgear.train import build_train
+from jaxgear import build_train
 
 
 def test_speed_change_reaches_every_mesh():

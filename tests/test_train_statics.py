@@ -16,7 +16,7 @@ import pytest
 from _train_fixtures import idler_train, two_stage_train
 
 import jaxgear as jg
-from jaxgear.train import build_train
+from jaxgear import build_train
 
 pytestmark = pytest.mark.slow
 

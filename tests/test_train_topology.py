@@ -10,8 +10,9 @@ from _train_fixtures import bearings, idler_train, pair, shaft, two_stage_train
 
 import jaxgear as jg
 from jaxgear.case import CaseError
+from jaxgear.casefile import train_from_dict
 from jaxgear.gear import geometry as geo
-from jaxgear.train import Output, Train, TrainMesh, operating_centre_distance, train_from_dict
+from jaxgear.train import Output, Train, TrainMesh, operating_centre_distance
 
 
 def test_speed_ratios_two_stage_by_hand():
@@ -159,7 +160,7 @@ def test_train_file_round_trip(tmp_path):
     p = tmp_path / "idler.toml"
     p.write_text(text)
     assert "[[meshes]]" in text and "gear_a = " in text
-    assert jg.train.load_train(p) == t
+    assert jg.load_train(p) == t
 
 
 def test_train_file_errors_name_the_key(tmp_path):
@@ -176,4 +177,4 @@ def test_train_file_errors_name_the_key(tmp_path):
     p.write_text(_toml_dumps(data))
     with pytest.raises(CaseError, match=r"bad\.toml: shafts\[1\]\.gears\[0\]\.node = 'feature3': "
                                         r"the node of a gear must be of kind 'gear_mesh'"):
-        jg.train.load_train(p)
+        jg.load_train(p)

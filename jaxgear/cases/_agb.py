@@ -51,7 +51,7 @@ GEAR = {
 }
 
 
-def _annulus_disk(name, z, mass, r_out, r_in, width):
+def annulus_disk(name, z, mass, r_out, r_in, width):
     """A gear body of the given mass with the inertias of a uniform annulus r_in…r_out."""
     Ip = 0.5 * mass * (r_out**2 + r_in**2)
     Id = mass * (3.0 * (r_out**2 + r_in**2) + width**2) / 12.0
@@ -120,7 +120,7 @@ def _stage(bearings, name: str, note: str) -> Case:
     # The pinion is integral with the shaft: its body (teeth + rim outside the 40 mm core) is a
     # rigid disk whose mass closes the study's 5.6 kg gear-shaft mass; inertias of an annulus
     # from the core radius to the pitch radius.
-    pinion = _annulus_disk("pinion", 140 * MM, 5.6 - m_shaft1, r1, 20 * MM, 70 * MM)
+    pinion = annulus_disk("pinion", 140 * MM, 5.6 - m_shaft1, r1, 20 * MM, 70 * MM)
     driving = Shaft(
         name="driving",
         segments=seg1,
@@ -147,7 +147,7 @@ def _stage(bearings, name: str, note: str) -> Case:
     m_shaft2 = _segments_mass(seg2, rho)
     # Wheel body: a rigid disk whose mass closes the study's 28.7 kg; annulus inertias from
     # the 25 mm shaft radius to the pitch radius (a solid wheel: 57 teeth, 70 mm face).
-    wheel = _annulus_disk("wheel", 90 * MM, 28.7 - m_shaft2, r2, 25 * MM, 70 * MM)
+    wheel = annulus_disk("wheel", 90 * MM, 28.7 - m_shaft2, r2, 25 * MM, 70 * MM)
     driven = Shaft(
         name="driven",
         segments=seg2,

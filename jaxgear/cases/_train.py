@@ -18,7 +18,7 @@ import math
 
 from ..case import Node, RigidCasing, Shaft
 from ..train import Gear, Output, Train, TrainMesh, TrainShaft
-from ._agb import MM, STEEL, _annulus_disk, agb
+from ._agb import MM, STEEL, agb, annulus_disk
 
 __all__ = ["accessory_train"]
 
@@ -44,7 +44,7 @@ def accessory_train() -> Train:
     # the 25 mm shaft radius to the pitch radius (the AGB wheel's body rule): 13.0 kg.
     dr = case.driven_shaft
     m_body = STEEL.rho * math.pi * (r_idler**2 - (25 * MM) ** 2) * 70 * MM
-    idler_disk = _annulus_disk("idler_gear", 90 * MM, m_body, r_idler, 25 * MM, 70 * MM)
+    idler_disk = annulus_disk("idler_gear", 90 * MM, m_body, r_idler, 25 * MM, 70 * MM)
     idler_nodes = tuple(Node(n.name, "geometric_feature", n.z) if n.kind == "power_output" else n
                         for n in dr.nodes)
     shafts = (

@@ -36,6 +36,7 @@ ArrayIn = ArrayLike | Sequence[Any]
 
 __all__ = [
     "beam_gyroscopic",
+    "cowper_kappa",
     "element_matrices",
     "element_matrices_xp",
     "section_properties",
@@ -95,7 +96,7 @@ def shear_coefficient(nu: Real, d_outer: Real, d_inner: Real = 0.0) -> float:
     κ, dimensionless.
     """
     _check_section(nu, d_outer, d_inner)
-    return float(_cowper(nu, d_outer, d_inner))
+    return float(cowper_kappa(nu, d_outer, d_inner))
 
 
 def section_properties(d_outer: ArrayIn, d_inner: ArrayIn = 0.0):
@@ -118,7 +119,7 @@ def section_properties(d_outer: ArrayIn, d_inner: ArrayIn = 0.0):
     return A, I, 2.0 * I
 
 
-def _cowper(nu, d_outer, d_inner):
+def cowper_kappa(nu, d_outer, d_inner):
     """Cowper's κ of a hollow circle (:func:`shear_coefficient` without the checks); plain
     arithmetic, so NumPy and JAX arrays alike (the JAX build, `jaxgear.fe.shaft_jax`, uses it)."""
     m2 = (d_inner / d_outer) ** 2

@@ -39,7 +39,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from ..substructure import ReducedSubstructure, rigid_body_vectors
-from .beam import _cowper, element_matrices_xp
+from .beam import cowper_kappa, element_matrices_xp
 from .shaft import Z_TOL
 
 __all__ = [
@@ -56,7 +56,7 @@ __all__ = [
 def shear_coefficient(nu, d_outer, d_inner):
     """Cowper's shear coefficient of a hollow circle (`jaxgear.fe.beam.shear_coefficient`,
     the same formula without the concrete-value checks), traceable."""
-    return _cowper(nu, d_outer, d_inner)
+    return cowper_kappa(nu, d_outer, d_inner)
 
 
 def element_matrices(
