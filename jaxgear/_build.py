@@ -472,7 +472,7 @@ def mesh_flexibility_captured(model: Gearbox) -> float:
 # ---------------------------------------------------------------------- the build
 
 
-def build_train(train: Train, *, cache_dir: str | pathlib.Path | None = None):
+def build_train(train: Train, *, cache_dir: str | pathlib.Path | None = None) -> Gearbox:
     """Build the condensed model of a gear train: a :class:`jaxgear.Gearbox` holding every
     shaft (in the train's order, then the casing) and every mesh (docs/gear-trains.md).
 
@@ -488,7 +488,6 @@ def build_train(train: Train, *, cache_dir: str | pathlib.Path | None = None):
     import jax.numpy as jnp
     import numpy as np
 
-    from .gearbox import Gearbox
 
     if not jax.config.jax_enable_x64:
         raise RuntimeError("jaxgear.build_train: JAX is in float32 mode; jaxgear needs float64: "

@@ -16,13 +16,18 @@ from __future__ import annotations
 import math
 import re
 import warnings
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
 from .bearing import bearing_load_components
+
+if TYPE_CHECKING:
+    from .gearbox import Gearbox
+    from .solve import Response
 
 __all__ = [
     "BEARING_METRIC_NAMES",
@@ -488,7 +493,8 @@ def _mesh_metrics(out: dict, m: dict, ts, f_m) -> None:
     out["contact_stress_fm_amp"] = amplitude_at(sh, ts, f_m)
 
 
-def summarize(res, model=None, *, bearing_names=None) -> dict[str, Float[Array, ""]]:
+def summarize(res: Response, model: Gearbox | None = None, *,
+              bearing_names: Sequence[str] | None = None) -> dict[str, Float[Array, ""]]:
     r"""The summary metrics (:func:`summary_names`, SI units) of one response, as JAX scalars.
 
     Conventions, the same for every quantity: `*_mean` is the time mean over the window,

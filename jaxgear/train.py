@@ -320,9 +320,6 @@ class Train:
             return self.outputs[0]
         return next(o for o in self.outputs if o.reaction)
 
-    def shaft_index(self, name: str) -> int:
-        return [s.name for s in self.shafts].index(name)
-
     def gear(self, name: str) -> tuple[int, Gear]:
         """The shaft index and the :class:`Gear` called `name`."""
         for i, s in enumerate(self.shafts):
