@@ -70,7 +70,44 @@ def _ti(model, man, tr):
                        max_steps=10_000_000)
 
 
+def _breakdown(model, man, repeats):
+    """Warm times of the parts of one steady state, each its own compiled call."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    from jaxgear import steady as S
+
+    _, st = S._settings(model, man, "keep", 64, 64, 1e-7, 1e-7, 1e-8, 1e-8, 12, 200_000, "b")
+    per = 1.0 / model.f_mesh
+    sys_ = eqx.filter_jit(S._system)
+    s = sys_(model, man)
+    y0 = jnp.zeros(2 * model.n_modes)
+
+    def pmap(y, a):
+        return S._fixed_steps(S._gearbox_field, y, a, 0.0, per, st.steps)
+
+    fns = {"setup (reduced system, static state)": (sys_, (model, man)),
+           "one period": (eqx.filter_jit(pmap), (y0, (man, s))),
+           "monodromy matrix (jacfwd, all columns)":
+               (eqx.filter_jit(jax.jacfwd(pmap)), (y0, (man, s))),
+           "Rayleigh-Ritz check (12 jvp columns)":
+               (eqx.filter_jit(lambda y, a, W: jax.vmap(
+                   lambda w: jax.jvp(lambda z: pmap(z, a), (y,), (w,))[1], in_axes=1,
+                   out_axes=1)(W)), (y0, (man, s), jnp.eye(2 * model.n_modes)[:, :12]))}
+    out = {}
+    for name, (f, a) in fns.items():
+        jax.block_until_ready(f(*a))
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(*a))
+            ts.append(time.perf_counter() - t0)
+        out[name] = min(ts)
+    return out
+
+
 def single(args):
+    load0 = os.getloadavg()[0]
     model = _model(args.mesh_size_mm)
     man = jg.LevelFlight()
     tight = jg.steady_state(model, man, steps_per_mesh_period=None, method="newton", rtol=1e-9,
@@ -80,6 +117,8 @@ def single(args):
     err_ss = _rel(jg.summarize(ss.response), ref)
     f_m = model.f_mesh
     found, err_ti = None, None
+    if args.match_steady:  # the time integration must reach the steady state's own error
+        args.target = max(err_ss, 1e-12)
     for tr in args.transients:
         tr = round(tr * f_m) / f_m
         err = _rel(jg.summarize(_ti(model, man, tr)), ref)
@@ -98,7 +137,8 @@ def single(args):
             r = _ti(model, man, found)
             jax.block_until_ready(r.q)
             t_ti.append(time.perf_counter() - t0)
-    return {"figure": "steady_vs_time_integration", "case": "agb_linear",
+    parts = _breakdown(model, man, args.repeats)
+    return {"figure": "steady_vs_time_integration", "case": "agb_linear", "parts_s": parts,
             "mesh_size_mm": args.mesh_size_mm, "n_dof": model.n_dof, "n_modes": model.n_modes,
             "f_mesh_Hz": f_m, "iterations": int(ss.orbit.newton_steps),
             "jacobians": int(ss.orbit.jacobians),
@@ -108,28 +148,48 @@ def single(args):
             "time_integration_steps": int(r.num_steps) if found is not None else None,
             "time_integration_s": min(t_ti) if t_ti else None,
             "speedup": (min(t_ti) / min(t_ss)) if t_ti else None, "target_rel": args.target,
-            "cpus": os.cpu_count(), "load": os.getloadavg()[0]}
+            "cpus": os.cpu_count(), "load_start": load0, "load_end": os.getloadavg()[0]}
 
 
 def sweep(args):
     model = _model(args.mesh_size_mm)
     man = jg.LevelFlight()
-    kw = {"method": args.method, "predictor": args.predictor}
     rpm = np.linspace(500.0, 10_000.0, args.speeds)
+    load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
-    jg.speed_sweep(model, rpm, man, **kw)  # compile every variant
+    # compile: every tenth speed reaches every fixed-step variant (the doubling at low
+    # speed); a path the warm run still compiles (the fallback after a jump) counts in it
+    kw = {"method": args.method, "predictor": args.predictor}
+    jg.speed_sweep(model, rpm[::10], man, **kw, reuse_monodromy=True)
     t_compile = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    sw = jg.speed_sweep(model, rpm, man, **kw)
-    dt = time.perf_counter() - t0
-    return {"figure": "speed_sweep", "case": "agb_linear", "mesh_size_mm": args.mesh_size_mm,
-            "speeds": args.speeds, "method": args.method, "predictor": args.predictor,
-            "n_dof": model.n_dof, "n_modes": model.n_modes,
-            "failures": [(round(r), w) for r, w in sw.failures],
-            "first_call_s": t_compile, "warm_s": dt, "per_speed_s": dt / args.speeds,
-            "converged": int(sw.converged.sum()), "jumped": int(sw.jumped.sum()),
-            "unstable": int((~sw.stable).sum()), "cpus": os.cpu_count(),
-            "load": os.getloadavg()[0]}
+    out = {"figure": "speed_sweep", "case": "agb_linear", "mesh_size_mm": args.mesh_size_mm,
+           "speeds": args.speeds, "method": args.method, "predictor": args.predictor,
+           "n_dof": model.n_dof, "n_modes": model.n_modes, "first_call_s": t_compile,
+           "cpus": os.cpu_count(), "load_start": load0}
+    runs = [("reuse", True)] + ([("fresh", False)] if args.compare else [])
+    ref = None
+    for name, reuse in runs:
+        t0 = time.perf_counter()
+        sw = jg.speed_sweep(model, rpm, man, **kw, reuse_monodromy=reuse)
+        dt = time.perf_counter() - t0
+        out[name] = {"warm_s": dt, "per_speed_s": dt / args.speeds,
+                     "monodromy_matrices": int(sw.jacobians.sum()),
+                     "failures": [(round(r), w[:40]) for r, w in sw.failures],
+                     "converged": int(sw.converged.sum()), "jumped": int(sw.jumped.sum()),
+                     "unstable": int((~sw.stable).sum()), "load": os.getloadavg()[0]}
+        if ref is None:
+            ref = sw
+        else:  # the two sweeps agree (the reused matrix changes the iterations only)
+            ok = ref.converged & sw.converged
+            out[name]["max_rel_diff_dte_std_vs_reuse"] = float(np.max(
+                np.abs(sw.metrics["dte_std"][ok] - ref.metrics["dte_std"][ok])
+                / np.abs(ref.metrics["dte_std"][ok])))
+            out[name]["max_abs_diff_max_multiplier"] = float(np.max(
+                np.abs(sw.max_multiplier[ok] - ref.max_multiplier[ok])))
+            out[name]["stability_disagreements"] = int(np.sum(sw.stable[ok] != ref.stable[ok]))
+        print(json.dumps({name: out[name]}), flush=True)
+    out["load_end"] = os.getloadavg()[0]
+    return out
 
 
 def _osc_field(t, y, o):
@@ -213,9 +273,13 @@ def main():
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--target", type=float, default=1e-4)
     p.add_argument("--transients", type=lambda s: [float(x) for x in s.split(",")],
-                   default=[0.025 * k for k in range(1, 41)])
+                   default=[0.025 * k for k in range(4, 61)])
     p.add_argument("--method", choices=("newton", "chord"), default="chord")
     p.add_argument("--predictor", choices=("secant", "previous"), default="secant")
+    p.add_argument("--match-steady", action="store_true",
+                   help="single: the target is the default steady state's own error")
+    p.add_argument("--compare", action="store_true",
+                   help="sweep: also time the sweep that forms a monodromy matrix at every speed")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     r = {"single": single, "sweep": sweep, "hb": hb}[args.what](args)

@@ -12,8 +12,9 @@ $$r(y_0) = P(y_0) - y_0 = 0,$$
 solved by Newton / chord iterations with an LU solve of $\partial P/\partial y_0 - I$. The
 period map is 64 fixed Tsit5 steps per mesh period (a `lax.scan`; doubled at low speed for
 the explicit method's stability), the monodromy matrix $\partial P/\partial y_0$ is formed
-by forward-mode differentiation through it (all columns at once) and kept while the residual
-contracts (`method="chord"`, the default). The solution is differentiated by the implicit
+by forward-mode differentiation through it (all columns at once) and kept, with Broyden's
+rank-one update after each step, while the residual contracts (`method="chord"`, the
+default). The solution is differentiated by the implicit
 function theorem (`optimistix.internal.implicit_jvp`, the rule of
 `optimistix.ImplicitAdjoint`), in forward and reverse mode: gradients of steady-state metrics
 do not depend on the iterations. Shooting was chosen over harmonic balance by measurement
@@ -22,15 +23,16 @@ harmonics per mode for 1e-5…1e-7 (measured on the single-DOF pair), i.e. a den
 matrix of modes × (2H + 1) unknowns, while shooting's unknowns are the 2m states.
 
 **Stability.** The Floquet multipliers are the eigenvalues of the monodromy matrix
-$\partial P/\partial y_0$ (the last one formed, checked on its dominant eigenvectors against
-the solution, or formed anew there: :func:`periodic_orbit`); the orbit is stable when all have
-modulus < 1.
+$\partial P/\partial y_0$ (the last one formed, or a carried-over one, checked and updated
+on its dominant subspace by a Rayleigh–Ritz step at the solution, or formed anew there:
+:func:`periodic_orbit`); the orbit is stable when all have modulus < 1.
 
 **Speed sweeps** (:func:`speed_sweep`) update the speed with `eqx.tree_at(lambda m: m.speed,
 ...)` (the mesh frequency, the input torque, the gyroscopic terms and the shaft orders follow
 it, nothing is rebuilt; only the fixed step count's doubling at low speed recompiles) and
 start each Newton solve from a secant predictor through the two previous solutions
-(continuation). When Newton fails, or lands on an unstable orbit
+(continuation), with the previous speeds' monodromy matrix extrapolated the same way as the
+chord matrix (most speeds form none). When Newton fails, or lands on an unstable orbit
 (past a fold of the branch), the state is integrated over `settle_periods` periods from the
 previous solution and Newton is restarted from there: the sweep follows the physical jump,
 so sweeping up and down shows the hysteresis of a softening (contact-loss) resonance.
@@ -38,7 +40,9 @@ so sweeping up and down shows the hysteresis of a softening (contact-loss) reson
 Derivatives: forward mode (`jax.jvp`, `jax.jacfwd`) and, with fixed steps (the default),
 reverse mode (`jax.grad`) through :func:`steady_state` and :func:`periodic_orbit`; with
 adaptive steps (`steps_per_mesh_period=None`) forward mode only. The reduced equations are
-those of `jaxgear.solve` (its `_reduce`, one implementation) with the start-up ramp off.
+those of `jaxgear.solve` (its `_reduce`, one implementation) with the start-up ramp off;
+derivatives with respect to the speed include the motion of the step times with the period
+(:func:`_mesh_time_term`).
 """
 
 from __future__ import annotations
@@ -58,10 +62,12 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .bearing import bearing_load_components
+from .gear.runtime import RuntimeMesh
+from .gear.runtime import _evaluate as _runtime_mesh_force
 from .gearbox import Gearbox
 from .maneuver import AbstractManeuver, LevelFlight, PeriodicLoad, RotatingBase
 from .results import RESULTS
-from .solve import Response, UnrolledTsit5, _accel, _reduce, _vector_field
+from .solve import Response, UnrolledTsit5, _accel, _ramp, _reduce, _vector_field
 from .units import RPM
 
 try:  # the implicit-function-theorem rule of optimistix.ImplicitAdjoint
@@ -102,6 +108,9 @@ class PeriodicOrbit(eqx.Module):
     - `newton_steps`: Newton (or chord) iterations used.
     - `jacobians`: monodromy matrices formed (each one a period integration with `d`
       tangent columns; the dominant cost).
+    - `monodromy`: the monodromy matrix whose eigenvalues are `multipliers` (the last one
+      formed, or the given one updated on its dominant subspace: :func:`periodic_orbit`);
+      a `monodromy_guess` for a nearby solve.
     """
 
     y0: Array
@@ -111,6 +120,7 @@ class PeriodicOrbit(eqx.Module):
     residual: Array
     newton_steps: Array
     jacobians: Array | None = None
+    monodromy: Array | None = None
 
 
 class _Shooting(eqx.Module):
@@ -173,17 +183,45 @@ def _value_and_monodromy(vector_field, y, args, period, dtmax, cfg):
     return py, J, ok
 
 
+def _ritz(pmap, y, J, tol, k):
+    """Rayleigh–Ritz check of the dominant Floquet multipliers of `J` at the solution `y`.
+
+    Q: an orthonormal basis of the real and imaginary parts of the eigenvectors of the
+    `k + 1` largest multipliers of J (one of each conjugate pair: 2k + 2 columns); `J(y) Q`
+    by one jvp per column (the exact monodromy matrix on that subspace). Returns whether the
+    2k largest Ritz pairs (λ, x = Q z) of `Qᵀ J(y) Q` (the last pair of the subspace is the
+    least accurate: it is not checked) have the residual ‖J(y)x − λx‖ ≤ `tol`, and J
+    updated to act as J(y) on span Q (`J + (J(y)Q − JQ)Qᵀ`): its eigenvalues are the
+    multipliers reported."""
+    mu, V = jnp.linalg.eig(J)
+    amu = jnp.abs(mu)
+    key = jnp.where(mu.imag >= 0.0, -amu, jnp.inf)  # one of each conjugate pair
+    top = jnp.argsort(key)[:k + 1]
+    W = jnp.concatenate([V[:, top].real, V[:, top].imag], axis=1)
+    Q, _ = jnp.linalg.qr(W)
+    JQ = jax.vmap(lambda w: jax.jvp(lambda z: pmap(z)[0], (y,), (w,))[1], in_axes=1,
+                  out_axes=1)(Q)
+    lam, Z = jnp.linalg.eig(Q.T @ JQ)
+    X = Q @ Z
+    res = jnp.linalg.norm(JQ @ Z - X * lam[None, :], axis=0) / jnp.maximum(
+        jnp.linalg.norm(X, axis=0), 1e-300)
+    rank = jnp.argsort(jnp.argsort(-jnp.abs(lam)))
+    ok = jnp.all(jnp.where(rank < 2 * k, res <= tol, True))
+    return ok, J + (JQ - J @ Q) @ Q.T
+
+
 def _shoot(inputs):
     """The primal shooting solve (implicit_jvp's `fn_primal`): Newton / chord iterations on
     r(y) = P(y) − y, the monodromy matrix reused while the residual contracts.
 
     One loop whose every pass evaluates P at the current iterate — with the monodromy
-    matrix when one is due (the start, `"newton"`, slow contraction, or a final one for the
-    Floquet multipliers), so that the program holds a single copy of the Jacobian
-    integration (compile time)."""
-    vector_field, y_guess, args, period, dtmax, cfg = inputs
+    matrix when one is due (the start unless a matrix is given, `"newton"`, slow
+    contraction, or a final one for the Floquet multipliers), so that the program holds a
+    single copy of the Jacobian integration (compile time)."""
+    vector_field, y_guess, args, period, dtmax, cfg, J0, have_J0 = inputs
     d = y_guess.shape[0]
     eye = jnp.eye(d)
+    k_ritz = min(6, max(d // 2 - 1, 1))
 
     def pmap(z):
         return _period_map(vector_field, z, args, period, dtmax, cfg)
@@ -199,41 +237,49 @@ def _shoot(inputs):
 
         return jax.lax.cond(need_j, with_j, without, None)
 
-    def floquet_ok(y, J, yJ, scale):
-        # the last J serves if formed within the Newton tolerance of the solution, or if it
-        # acts on its dominant eigenvectors as J(y) does, to floquet_tol
-        def check(_):
-            mu, V = jnp.linalg.eig(J)
-            top = jnp.argsort(-jnp.abs(mu))[:min(6, d)]
-            W = jnp.concatenate([V[:, top].real, V[:, top].imag], axis=1)
-            W = W / jnp.maximum(jnp.linalg.norm(W, axis=0, keepdims=True), 1e-300)
-            tang = jax.vmap(lambda w: jax.jvp(lambda z: pmap(z)[0], (y,), (w,))[1], in_axes=1,
-                            out_axes=1)(W)
-            return jnp.max(jnp.linalg.norm(tang - J @ W, axis=0)) <= cfg.floquet_tol
-
+    def floquet(y, J, Jb, yJ, scale):
+        # the last J serves as it is if formed within the Newton tolerance of the solution;
+        # otherwise (formed at an earlier iterate, or given: the previous speed of a sweep)
+        # if its dominant multipliers pass the Rayleigh–Ritz check at y (then J is updated
+        # on their subspace)
+        # (on the matrix as formed or given, Jb: Broyden's updates serve the iterations only)
         near = jnp.max(jnp.abs(y - yJ)) <= scale
-        return jax.lax.cond(near, lambda _: jnp.asarray(True), check, None)
+        return jax.lax.cond(near, lambda _: (jnp.asarray(True), J),
+                            lambda _: _ritz(pmap, y, Jb, cfg.floquet_tol, k_ritz), None)
 
     inf = jnp.asarray(jnp.inf)
+    have_J0 = jnp.asarray(have_J0)
     # state: pass, y, the step that led to y, the residual before, J, where J was formed,
     # Jacobians formed, integration ok, converged, J due, phase (0 Newton, 1 final J, 2 done,
     # 3 iteration limit: at most `newton_steps` steps)
-    init = (jnp.asarray(0), y_guess, inf, inf, jnp.zeros((d, d)), y_guess, jnp.asarray(0),
-            jnp.asarray(True), jnp.asarray(False), jnp.asarray(True), jnp.asarray(0), inf)
+    init = (jnp.asarray(0), y_guess, inf, inf, jnp.asarray(J0, dtype=float),
+            jnp.where(have_J0, inf, y_guess), jnp.asarray(0), jnp.asarray(True),
+            jnp.asarray(False), ~have_J0, jnp.asarray(0), inf, jnp.zeros(d),
+            jnp.asarray(J0, dtype=float))
 
     def cond(c):
         y, ok, phase = c[1], c[7], c[10]
         return (phase < 2) & ok & jnp.all(jnp.isfinite(y))
 
     def body(c):
-        k, y, dy_max, r_prev, J, yJ, nj, _, conv, need_j, phase, _ = c
+        k, y, dy_max, r_prev, J, yJ, nj, _, conv, need_j, phase, _, dy_prev, Jb = c
+        J_kept = J
         p, J, yJ, nj, ok = evaluate(y, J, yJ, nj, need_j)
+        Jb = jnp.where(need_j, J, Jb)  # the matrix as formed (or given)
         r = p - y
         r_max = jnp.max(jnp.abs(r))
+        if cfg.method == "chord":
+            # Broyden's update of the kept matrix after a chord step dy with it: the new
+            # residual is (J(y) − J) dy to first order, so J + r dyᵀ/|dy|² matches the secant
+            # (the Floquet multipliers of an updated J go through the Rayleigh–Ritz check)
+            n2 = dy_prev @ dy_prev
+            upd = (~need_j) & (k > 0) & (n2 > 0.0) & (phase == 0)
+            J = jnp.where(upd, J_kept + jnp.outer(r, dy_prev) / jnp.where(upd, n2, 1.0), J)
+            yJ = jnp.where(upd, inf, yJ)
         scale = cfg.atol + cfg.rtol * jnp.max(jnp.abs(y))
         conv = (phase == 1) | ((dy_max <= scale) & (r_max <= scale))
-        fl = jax.lax.cond(conv & (phase == 0), lambda _: floquet_ok(y, J, yJ, scale),
-                          lambda _: jnp.asarray(True), None)
+        fl, J = jax.lax.cond(conv & (phase == 0), lambda _: floquet(y, J, Jb, yJ, scale),
+                             lambda _: (jnp.asarray(True), J), None)
         phase = jnp.where(conv, jnp.where(fl | (phase == 1), 2, 1), 0)
         phase = jnp.where((phase == 0) & (k >= cfg.newton_steps), 3, phase)  # no steps left
         dy = -jnp.linalg.solve(J - eye, r)
@@ -242,16 +288,16 @@ def _shoot(inputs):
         slow = r_max > cfg.contraction * r_prev
         need_j = jnp.where(step, (cfg.method == "newton") | slow, phase == 1)
         return (k + 1, y_next, jnp.where(step, jnp.max(jnp.abs(dy)), dy_max), r_max, J, yJ, nj,
-                ok, conv, need_j, phase, r_max)
+                ok, conv, need_j, phase, r_max, jnp.where(step, dy, 0.0), Jb)
 
-    k, y, _, _, J, _, nj, ok, conv, _, phase, rnorm = jax.lax.while_loop(cond, body, init)
+    k, y, _, _, J, _, nj, ok, conv, _, phase, rnorm, _, _ = jax.lax.while_loop(cond, body, init)
     conv = conv & (phase == 2) & ok & jnp.all(jnp.isfinite(y)) & jnp.all(jnp.isfinite(J))
     return y, jax.lax.stop_gradient((J, conv, rnorm, k, nj))
 
 
 def _shoot_rewrite(root, aux, inputs):
     """The residual whose root the solve is (implicit_jvp's `fn_rewrite`)."""
-    vector_field, _, args, period, dtmax, cfg = inputs
+    vector_field, _, args, period, dtmax, cfg = inputs[:6]
     return _period_map(vector_field, root, args, period, dtmax, cfg)[0] - root
 
 
@@ -273,6 +319,8 @@ def periodic_orbit(
     method: Literal["newton", "chord"] = "newton",
     contraction: float = 0.05,
     floquet_tol: float = 1e-3,
+    monodromy_guess: Float[ArrayLike, "d d"] | None = None,
+    use_guess: ArrayLike = True,
 ) -> PeriodicOrbit:
     r"""A periodic orbit of `dy/dt = vector_field(t, y, args)` of period `period` by shooting.
 
@@ -281,15 +329,25 @@ def periodic_orbit(
     reverse-mode differentiable), or adaptive steps to `ode_rtol`/`ode_atol` (forward mode
     only) — by Newton's method from `y_guess`. The monodromy matrix $J = \partial P/\partial
     y_0$ is formed by forward-mode differentiation through the period (all columns at once);
-    `method="newton"` forms it at every iteration, `"chord"` keeps it while the residual
-    falls by at least the factor `contraction` per iteration (a nearly linear system needs
-    one). Converged when the step and the residual are below `atol + rtol·max|y|`.
+    `method="newton"` forms it at every iteration, `"chord"` keeps it, with Broyden's
+    rank-one update $J \leftarrow J + r\,\delta y^T/|\delta y|^2$ after each step, while the
+    residual falls by at least the factor `contraction` per iteration (a nearly linear
+    system needs one). Converged when the step and the residual are below `atol + rtol·max|y|`.
 
     The Floquet multipliers are the eigenvalues of the last $J$ formed when it was formed
-    within the Newton tolerance of the solution, or when $J(y^*)$ applied to its six
-    dominant eigenvectors (real and imaginary parts, one `jvp` each) differs from it by at
-    most `floquet_tol` (a check on the multipliers that decide stability); otherwise $J$ is
-    formed anew at the solution.
+    within the Newton tolerance of the solution. Otherwise (formed at an earlier iterate, or
+    given as `monodromy_guess`) a Rayleigh–Ritz check at the solution: on the subspace $Q$
+    of the real and imaginary parts of the eigenvectors of its six largest multipliers
+    (one of each conjugate pair, twelve columns) $J(y^*)Q$ is formed by one `jvp` per
+    column; if every Ritz pair of $Q^TJ(y^*)Q$ at least as large as the largest multiplier
+    outside $Q$ has the residual $\|J(y^*)x - λx\| \le$ `floquet_tol`, $J$ is updated to
+    act as $J(y^*)$ on $Q$ and its eigenvalues are reported; otherwise $J$ is formed anew
+    at the solution.
+
+    `monodromy_guess` (e.g. the `monodromy` of a solve at a nearby speed; used when
+    `use_guess` is true) replaces the first monodromy matrix: the chord iterations start
+    with it, and a new one is formed only when the residual stops contracting or the
+    Rayleigh–Ritz check fails.
 
     Differentiable in `args` (`y_guess` has no influence) by the implicit function theorem
     (`optimistix.internal.implicit_jvp`, as `optimistix.ImplicitAdjoint`): the tangent
@@ -304,7 +362,8 @@ def periodic_orbit(
     - `period`: T, in the units of t; `t0`: the start time (phase) of the orbit.
     - `rtol`, `atol`: Newton tolerances; `ode_rtol`, `ode_atol`, `dtmax`, `max_steps`:
       settings of an adaptive period integration; `fixed_steps`: equal steps per period.
-    - `newton_steps`: iteration limit; `method`, `contraction`, `floquet_tol`: above.
+    - `newton_steps`: iteration limit; `method`, `contraction`, `floquet_tol`,
+      `monodromy_guess`, `use_guess` (a traced bool is fine): above.
 
     **Returns:** :class:`PeriodicOrbit` (never raises: see `converged`).
     """
@@ -320,7 +379,17 @@ def periodic_orbit(
                     newton_steps=int(newton_steps), fixed_steps=fixed_steps, method=method,
                     contraction=float(contraction), floquet_tol=float(floquet_tol),
                     t0=float(t0))
-    inputs = (vector_field, jax.lax.stop_gradient(y_guess), args, period, dtmax_, cfg)
+    d = y_guess.shape[0]
+    if monodromy_guess is None:
+        J0, have = jnp.zeros((d, d)), jnp.asarray(False)
+    else:
+        J0 = jnp.asarray(monodromy_guess, dtype=float)
+        if J0.shape != (d, d):
+            raise ValueError(f"periodic_orbit: monodromy_guess has shape {J0.shape}; expected "
+                             f"({d}, {d})")
+        have = jnp.asarray(use_guess) & jnp.all(jnp.isfinite(J0))
+    inputs = (vector_field, jax.lax.stop_gradient(y_guess), args, period, dtmax_, cfg,
+              jax.lax.stop_gradient(J0), have)
     # (under the test suite's jaxtyping hook the functions are wrapped in closures;
     # implicit_jvp wants the global functions themselves)
     y, (J, conv, rnorm, k, nj) = implicit_jvp(getattr(_shoot, "__wrapped__", _shoot),
@@ -330,7 +399,8 @@ def periodic_orbit(
     mult = jnp.linalg.eigvals(J)
     mult = mult[jnp.argsort(-jnp.abs(mult))]
     return PeriodicOrbit(y0=y, multipliers=mult, stable=jnp.max(jnp.abs(mult)) < 1.0,
-                         converged=conv, residual=rnorm, newton_steps=k, jacobians=nj)
+                         converged=conv, residual=rnorm, newton_steps=k, jacobians=nj,
+                         monodromy=J)
 
 
 def _integrate(vector_field, y0, args, t0, t1, ode, ts=None):
@@ -411,7 +481,51 @@ def _system(model: Gearbox, maneuver: AbstractManeuver):
     return _reduce(model, maneuver, 0.0)
 
 
-_gearbox_field = _vector_field
+@eqx.filter_custom_jvp
+def _mesh_time_term(t, y, args):
+    r"""Zero, with the tangent the run-time mesh force leaves out: its explicit time
+    derivative times the tangent of `t`.
+
+    The run-time mesh force (`jaxgear.gear.runtime`) takes the time as a constant (its JVP
+    rule has no `t` term), which is right for `simulate` (fixed output times). In the
+    shooting the step times are `t_k = k T/n` with $T = N/f_m$: when the speed changes,
+    the times move with the period and the mesh phase $f_m t_k = N k/n$ stays put. Without
+    this term the derivative with respect to the speed would see the phase drift by
+    $\dot f_m t_k$ (docs/steady-state.md#derivatives)."""
+    return jnp.zeros_like(y)
+
+
+@_mesh_time_term.def_jvp
+def _mesh_time_term_jvp(primals, tangents):
+    t, y, args = primals
+    dt = tangents[0]
+    zero = jnp.zeros_like(y)
+    if dt is None:  # the usual case (monodromy, parameters other than the speed): free
+        return zero, zero
+    _, red = args
+    m = red.Phi.shape[1]
+    eta = y[:m] * _Q_SCALE
+    etad = y[m:] * (_Q_SCALE * red.w_ref)
+    ramp = jax.lax.stop_gradient(_ramp(t, red.t_ramp))
+
+    def mesh_acc(tt):
+        acc = jnp.zeros(m)
+        for el, q0, P, B in zip(red.elements, red.el_q_s, red.el_Phi, red.el_B):
+            fm = getattr(el, "force_model", None)
+            if isinstance(fm, RuntimeMesh):
+                acc = acc + B @ _runtime_mesh_force(fm, tt, q0 + P @ eta, P @ etad, ramp,
+                                                    partials=False)
+        return acc
+
+    dacc = jax.jvp(mesh_acc, (t,), (dt,))[1]
+    df = jnp.concatenate([jnp.zeros(m), dacc / (_Q_SCALE * red.w_ref)])
+    return zero, jnp.where(red.valid, df, 0.0)
+
+
+def _gearbox_field(t, y, args):
+    """The reduced right-hand side of `jaxgear.solve` with the mesh force's time term in its
+    derivatives (:func:`_mesh_time_term`; the values are those of `_vector_field`)."""
+    return _vector_field(t, y, args) + _mesh_time_term(t, y, args)
 
 
 # --------------------------------------------------------------------------- periods
@@ -579,6 +693,8 @@ class _Settings:
     max_steps: int
     method: str = "chord"
     steps: int | None = None  # equal steps per excitation period (None: adaptive)
+    contraction: float = 0.05
+    floquet_tol: float = 1e-3
 
 
 #: the largest h·ω_max of the fixed-step period map (Tsit5 is stable to ≈ 3.3 on the
@@ -607,7 +723,7 @@ def _ode(period, n_periods, st: _Settings):
     return (st.ode_rtol, st.ode_atol, period / (8.0 * n_periods), st.max_steps)
 
 
-def _solve(model, maneuver, y_guess, st: _Settings):
+def _solve(model, maneuver, y_guess, st: _Settings, J0=None, have_J0=True):
     s = _system(model, maneuver)
     f_m = model.mesh.mesh.f_m
     period = st.n_periods / f_m
@@ -615,7 +731,8 @@ def _solve(model, maneuver, y_guess, st: _Settings):
     orbit = periodic_orbit(_gearbox_field, y_guess, (maneuver, s), period=period, rtol=st.rtol,
                            atol=st.atol, ode_rtol=st.ode_rtol, ode_atol=st.ode_atol,
                            dtmax=ode[2], max_steps=st.max_steps, newton_steps=st.newton_steps,
-                           method=st.method, fixed_steps=st.steps)
+                           method=st.method, fixed_steps=st.steps, contraction=st.contraction,
+                           floquet_tol=st.floquet_tol, monodromy_guess=J0, use_guess=have_J0)
     orbit = eqx.tree_at(lambda o: o.converged, orbit, orbit.converged & s.valid)
     return s, period, ode, orbit
 
@@ -773,7 +890,8 @@ class SpeedSweep:
     (:func:`steady_metrics`, SI; NaN where the solve failed); `stable`, `converged` `(s,)`
     bool; `max_multiplier` `(s,)` (largest Floquet multiplier modulus); `jumped` `(s,)`: the
     continuation fell back to integrating (a jump off the previous branch); `failures`:
-    `(rpm, reason)` for each failed speed; `bearing_names`.
+    `(rpm, reason)` for each failed speed; `bearing_names`; `jacobians` `(s,)`: monodromy
+    matrices formed at each speed (0 where the previous speed's served: the cost).
     """
 
     rpm: np.ndarray
@@ -785,6 +903,7 @@ class SpeedSweep:
     jumped: np.ndarray
     failures: list[tuple[float, str]]
     bearing_names: tuple[str, ...] = ()
+    jacobians: np.ndarray | None = None
 
     def to_xarray(self):
         """An `xarray.Dataset` on the coordinate `rpm` (and `direction` as an attribute)."""
@@ -829,8 +948,8 @@ def check_speeds(rpm, where: str = "speed_sweep") -> np.ndarray:
 
 
 @eqx.filter_jit
-def _sweep_point(model, maneuver, y_guess, st: _Settings):
-    s, period, ode, orbit = _solve(model, maneuver, y_guess, st)
+def _sweep_point(model, maneuver, y_guess, J0, have_J0, st: _Settings):
+    s, period, ode, orbit = _solve(model, maneuver, y_guess, st, J0, have_J0)
     n_s = st.samples_per_mesh_period * st.n_periods
     _, _, _, accel, mesh_out, loads = _sample(model, maneuver, s, orbit.y0, period, n_s, ode,
                                               st.steps)
@@ -854,11 +973,13 @@ def speed_sweep(
     atol: float = 1e-6,
     ode_rtol: float = 1e-7,
     ode_atol: float = 1e-7,
-    newton_steps: int = 10,
+    newton_steps: int = 16,
     max_steps: int = 200_000,
     method: Literal["newton", "chord"] = "chord",
     steps_per_mesh_period: int | None = 64,
     predictor: Literal["secant", "previous"] = "secant",
+    reuse_monodromy: bool = True,
+    contraction: float = 0.5,
     progress: Callable[[int, float], None] | None = None,
 ) -> SpeedSweep:
     """Steady states over input speeds with continuation (docs/steady-state.md#speed-sweeps).
@@ -872,6 +993,11 @@ def speed_sweep(
     - `predictor`: the Newton start at each speed: `"secant"` (linear extrapolation from the
       two previous solutions, when both converged on the same branch) or `"previous"` (the
       previous solution).
+    - `reuse_monodromy`: start each speed's chord iterations with the previous speed's
+      monodromy matrix (updated on its dominant subspace by the Rayleigh–Ritz check of
+      :func:`periodic_orbit`) instead of forming one: a speed then costs no monodromy
+      matrix unless the residual stops contracting by `contraction` per iteration or the
+      check fails (docs/steady-state.md#speed-sweeps).
     - `settle_periods`: excitation periods integrated (adaptive steps to `ode_rtol`) from
       the previous solution when Newton fails or lands on an unstable orbit (then Newton is
       retried from there).
@@ -887,16 +1013,20 @@ def speed_sweep(
         raise ValueError(f"speed_sweep: predictor={predictor!r}; expected 'secant' or 'previous'")
     if not (isinstance(settle_periods, int) and settle_periods >= 1):
         raise ValueError(f"speed_sweep: settle_periods={settle_periods!r} must be an integer >= 1")
+    if not (math.isfinite(contraction) and 0.0 < contraction < 1.0):
+        raise ValueError(f"speed_sweep: contraction={contraction!r} must be in (0, 1)")
     r = np.sort(r) if direction == "up" else np.sort(r)[::-1]
     maneuver = LevelFlight() if maneuver is None else maneuver
     model, st = _settings(model, maneuver, runouts, max_periods, samples_per_mesh_period, rtol,
                           atol, ode_rtol, ode_atol, newton_steps, max_steps, "speed_sweep",
                           method, steps_per_mesh_period)
+    st = dataclasses.replace(st, contraction=float(contraction))
     f_m0 = float(model.mesh.mesh.f_m)
     y = jnp.zeros(2 * model.n_modes)
+    J_prev, have_J = jnp.zeros((y.shape[0], y.shape[0])), False
     prev = None  # (rpm, y) of the solution before the last one, on the same branch
     metrics: dict[str, list[float]] = {}
-    stable, conv, mmax, jumped, failures = [], [], [], [], []
+    stable, conv, mmax, jumped, failures, n_jac = [], [], [], [], [], []
     for i, x in enumerate(r):
         w = float(x) * RPM
         mi = eqx.tree_at(lambda m: m.speed, model, jnp.asarray(w))
@@ -904,11 +1034,17 @@ def speed_sweep(
         # doubling changes it, so a sweep compiles a few variants at most
         sti = dataclasses.replace(st, steps=_steps_at(model, st, f_m0 * w / float(model.speed),
                                                       steps_per_mesh_period))
-        y_pred = y
+        y_pred, J_pred = y, J_prev
         if predictor == "secant" and prev is not None:
-            x_prev, y_prev, x_last = prev
-            y_pred = y + (y - y_prev) * ((float(x) - x_last) / (x_last - x_prev))
-        orbit, met, static_ok = _sweep_point(mi, maneuver, y_pred, sti)
+            x_prev, y_prev, x_last, J_pp = prev
+            frac = (float(x) - x_last) / (x_last - x_prev)
+            y_pred = y + (y - y_prev) * frac
+            if J_pp is not None:  # the monodromy matrix varies smoothly along a branch too
+                J_pred = J_prev + (J_prev - J_pp) * frac
+        # (the flag as an array: one compiled program whether or not the matrix is reused)
+        orbit, met, static_ok = _sweep_point(mi, maneuver, y_pred, J_pred,
+                                             jnp.asarray(reuse_monodromy and have_J), sti)
+        o_first = orbit
         jump = False
         if not bool(static_ok):
             pass  # no dynamics to follow: the static state itself is outside the model
@@ -916,16 +1052,19 @@ def speed_sweep(
             # past a fold (or a failure): follow the physical response, then retry Newton
             y_set = _settle_jit(mi, maneuver, y, settle_periods, sti)
             if bool(jnp.all(jnp.isfinite(y_set))):
-                o2, m2, _ = _sweep_point(mi, maneuver, y_set, sti)
+                o2, m2, _ = _sweep_point(mi, maneuver, y_set, J_prev, jnp.asarray(False),
+                                         sti)
                 if bool(o2.converged) and (bool(o2.stable) or not bool(orbit.converged)):
                     orbit, met, jump = o2, m2, True
         ok = bool(orbit.converged)
         if ok:
             prev = None if jump or not conv or not conv[-1] else (
-                float(r[i - 1]), y, float(x))
+                float(r[i - 1]), y, float(x), J_prev if have_J else None)
             y = orbit.y0
+            J_prev, have_J = orbit.monodromy, True
         else:
             prev = None
+            have_J = False
             if not bool(static_ok):
                 why = ("the static equilibrium did not converge or lies outside the model's "
                        "range (centre-distance offset beyond the mesh fit range: the input "
@@ -934,12 +1073,13 @@ def speed_sweep(
                 why = (f"Newton did not converge in {int(orbit.newton_steps)} iterations "
                        f"(residual {float(orbit.residual):.3g})")
             failures.append((float(x), why))
-        for k, v in met.items():
+        for k, v in jax.device_get(met).items():
             metrics.setdefault(k, []).append(float(v) if ok else math.nan)
         stable.append(bool(orbit.stable) and ok)
         conv.append(ok)
         mmax.append(float(jnp.abs(orbit.multipliers[0])) if ok else math.nan)
         jumped.append(jump)
+        n_jac.append(int(orbit.jacobians) + (int(o_first.jacobians) if jump else 0))
         if progress is not None:
             progress(i, float(x))
     names = tuple(b.name for b in model.bearings)
@@ -947,7 +1087,7 @@ def speed_sweep(
                       metrics={k: np.asarray(v) for k, v in metrics.items()},
                       stable=np.asarray(stable), converged=np.asarray(conv),
                       max_multiplier=np.asarray(mmax), jumped=np.asarray(jumped),
-                      failures=failures, bearing_names=names)
+                      failures=failures, bearing_names=names, jacobians=np.asarray(n_jac))
 
 
 def _steps_at(model, st: _Settings, f_m: float, steps_per_mesh_period):

@@ -65,12 +65,26 @@ def test_cli_bad_speeds_write_nothing(tmp_path, capsys):
 
 
 @pytest.fixture(scope="module")
-def agb_periodic(agb_coarse):
-    """The coarse AGB without runouts (mesh-periodic) and its steady state at 1 g."""
-    _, model = agb_coarse
+def agb_linear_coarse():
+    """The linear-bearing AGB (`jg.cases.agb_linear`) with a 40 mm casing mesh, built."""
+    import dataclasses
+
+    case = jg.cases.agb_linear()
+    case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=0.04))
+    return jg.build(case)
+
+
+@pytest.fixture(scope="module")
+def agb_periodic(agb_linear_coarse):
+    """The coarse linear-bearing AGB without runouts (mesh-periodic) and its steady state
+    at 1 g."""
+    model = agb_linear_coarse
     m = without_runouts(model)
     assert excitation_periods(model) == math.lcm(*model.teeth)  # the hunting-tooth period
     assert excitation_periods(m) == 1
+    # runouts on both shafts: the hunting-tooth period, refused in one line (before any solve)
+    with pytest.raises(ValueError, match=r"repeats only after \d+ mesh periods .*max_periods=64"):
+        jg.steady_state(model, jg.LevelFlight())
     return m, jg.steady_state(m, jg.LevelFlight())
 
 
@@ -137,6 +151,31 @@ def test_steady_state_gradient_matches_finite_differences(agb_periodic):
 
 
 @pytest.mark.slow
+def test_steady_state_speed_derivative_matches_finite_differences(agb_periodic):
+    """d/d(speed) of the DTE RMS and a bearing load (forward mode, implicit function theorem)
+    against central differences. The speed moves the period and with it the step times of
+    the shooting; the mesh phase at those times does not move (docs/steady-state.md#derivatives):
+    without that term the derivative of the DTE RMS is off by ~1e-2 relative."""
+    m, ss = agb_periodic
+    w0 = m.speed
+
+    @jax.jit
+    def metrics(w):
+        mi = eqx.tree_at(lambda x: x.speed, m, w)
+        s = jg.steady_state(mi, jg.LevelFlight(), initial_guess=ss.orbit.y0, throw=False,
+                            rtol=1e-11, atol=1e-11)
+        return jnp.stack([s.metrics["dte_rms"], s.metrics["bearing1_radial_amp"],
+                          s.metrics["dte_std"]])
+
+    _, dval = jax.jvp(metrics, (w0,), (jnp.ones(()),))
+    h = 1e-4 * float(w0)
+    fd = (metrics(w0 + h) - metrics(w0 - h)) / (2 * h)
+    for i in range(3):
+        assert float(dval[i]) == pytest.approx(float(fd[i]), rel=2e-4), i
+    assert abs(float(dval[2])) > 0  # the fluctuation depends on the speed (not trivially 0)
+
+
+@pytest.mark.slow
 def test_periodic_load_steady_state_has_the_engine_order_line(agb_periodic):
     m, _ = agb_periodic
     z1 = m.teeth[0]
@@ -162,6 +201,14 @@ def test_speed_sweep_records_failures_and_continues(agb_periodic):
     assert sw.converged.all() and sw.stable.all() and not sw.failures
     ss = jg.steady_state(eqx.tree_at(lambda x: x.speed, m, jnp.asarray(1500.0 * RPM)))
     assert sw.metrics["dte_rms"][1] == pytest.approx(float(ss.metrics["dte_rms"]), rel=1e-4)
+    # the previous speed's monodromy matrix served (Rayleigh-Ritz check) and its multipliers
+    # are those of a fresh solve
+    assert sw.jacobians[0] >= 1 and sw.jacobians[1:].sum() <= 1
+    mu = float(jnp.max(jnp.abs(ss.orbit.multipliers)))
+    assert sw.max_multiplier[1] == pytest.approx(mu, abs=2e-3)
+    fresh = jg.speed_sweep(m, rpm, jg.LevelFlight(), direction="down", reuse_monodromy=False)
+    assert (fresh.jacobians >= 1).all()
+    np.testing.assert_allclose(sw.metrics["dte_std"], fresh.metrics["dte_std"], rtol=1e-5)
     # a Newton limit of 1 iteration from the static state cannot converge: recorded, continues
     bad = jg.speed_sweep(m, rpm, jg.LevelFlight(), newton_steps=1, settle_periods=1)
     assert len(bad.failures) >= 1 and bad.rpm.size == 3
