@@ -19,8 +19,14 @@ and the four bearing radial loads (mean and p2p; largest relative difference):
 Both are timed warm (compiled; the best of `--repeats` interleaved runs).
 
 `sweep`: `jg.speed_sweep` over `--speeds` speeds from 500 to 10 000 r/min (sweep up), timed
-warm (the same sweep run once first compiles every variant it needs: the fixed step count
-doubles at low speed).
+warm (a first sweep over every tenth speed compiles the variants it needs: the fixed step
+count doubles at low speed; anything still compiled in the timed sweep counts in it), with
+the monodromy matrix carried from speed to speed (the default); `--compare` also times the
+sweep that forms one at every speed and reports how far the two agree.
+
+`single --match-steady`: the time integration's target is the default steady state's own
+error instead of `--target`. The output also holds the warm times of the parts of one
+steady state (`parts_s`: set-up, one period, the monodromy matrix, the Rayleigh–Ritz check).
 
 `hb`: shooting against an alternating-frequency/time harmonic balance (AFT-HB) on the
 single-DOF gear pair with backlash (`jg.steady.BacklashOscillator`), in contact and with

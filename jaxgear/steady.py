@@ -32,7 +32,7 @@ on its dominant subspace by a Rayleigh–Ritz step at the solution, or formed an
 it, nothing is rebuilt; only the fixed step count's doubling at low speed recompiles) and
 start each Newton solve from a secant predictor through the two previous solutions
 (continuation), with the previous speeds' monodromy matrix extrapolated the same way as the
-chord matrix (most speeds form none). When Newton fails, or lands on an unstable orbit
+chord matrix (formed anew only where it does not contract). When Newton fails, or lands on an unstable orbit
 (past a fold of the branch), the state is integrated over `settle_periods` periods from the
 previous solution and Newton is restarted from there: the sweep follows the physical jump,
 so sweeping up and down shows the hysteresis of a softening (contact-loss) resonance.
@@ -202,8 +202,8 @@ def _ritz(pmap, y, J, tol, k):
     JQ = jax.vmap(lambda w: jax.jvp(lambda z: pmap(z)[0], (y,), (w,))[1], in_axes=1,
                   out_axes=1)(Q)
     lam, Z = jnp.linalg.eig(Q.T @ JQ)
-    X = Q @ Z
-    res = jnp.linalg.norm(JQ @ Z - X * lam[None, :], axis=0) / jnp.maximum(
+    X = Q.astype(Z.dtype) @ Z
+    res = jnp.linalg.norm(JQ.astype(Z.dtype) @ Z - X * lam[None, :], axis=0) / jnp.maximum(
         jnp.linalg.norm(X, axis=0), 1e-300)
     rank = jnp.argsort(jnp.argsort(-jnp.abs(lam)))
     ok = jnp.all(jnp.where(rank < 2 * k, res <= tol, True))
