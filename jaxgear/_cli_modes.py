@@ -28,6 +28,8 @@ SWEEP_DESCRIPTION = ("Solve the periodic steady state at each speed by shooting,
                      "(with a units row), speed_sweep.nc and speed_sweep.png "
                      "(docs/steady-state.md).")
 
+from ._cli_base import CLIError
+
 _MAX_SPEEDS = 2001
 
 
@@ -37,8 +39,6 @@ def parse_speeds(text: str, option: str = "--rpm") -> list[float]:
     Raises a one-line `CLIError` naming `option` for an empty list, a non-finite or
     non-positive speed, or a range that crosses zero.
     """
-    from .cli import CLIError
-
     text = text.strip()
     try:
         if ":" in text:
@@ -126,18 +126,15 @@ def _write(out: pathlib.Path, tables: dict, datasets: dict, figures: dict) -> li
 
 
 def _check_out(args):
-    from .cli import CLIError
-
     out = pathlib.Path(args.out)
     if out.exists() and not out.is_dir():
         raise CLIError(f"--out {args.out}: exists and is not a folder")
     return out
 
 
-def run_modes(args: argparse.Namespace) -> int:
-    """The `modes` subcommand; returns the exit code."""
-    from .cli import CLIError
-
+def run_modes(args: argparse.Namespace, *, prepare_case, build_model) -> int:
+    """The `modes` subcommand; returns the exit code. `prepare_case`, `build_model`: the
+    command line's case preparation and build (:mod:`jaxgear.cli` passes its own)."""
     rpm = None
     if args.rpm is not None:
         rpm = parse_speeds(args.rpm, "--rpm")
@@ -150,8 +147,6 @@ def run_modes(args: argparse.Namespace) -> int:
                                                and args.max_frequency > 0):
         raise CLIError(f"--max-frequency {args.max_frequency!r}: must be a finite number of Hz > 0")
     _check_out(args)
-    from .cli import build_model, prepare_case
-
     case, source, out, stages = prepare_case(args, 3)
     model = build_model(case, source, stages)
     import numpy as np
@@ -214,16 +209,13 @@ def _energy_figure(md):
     return fig
 
 
-def run_sweep(args: argparse.Namespace) -> int:
-    """The `speed-sweep` subcommand; returns the exit code."""
-    from .cli import CLIError
-
+def run_sweep(args: argparse.Namespace, *, prepare_case, build_model) -> int:
+    """The `speed-sweep` subcommand; returns the exit code (`prepare_case`, `build_model`: as
+    for :func:`run_modes`)."""
     speeds = parse_speeds(args.rpm, "--rpm")
     if not math.isfinite(args.overload):
         raise CLIError(f"--overload {args.overload!r}: expected a finite number of g")
     _check_out(args)
-    from .cli import build_model, prepare_case
-
     case, source, out, stages = prepare_case(args, 2 + (2 if args.direction == "both" else 1))
     model = build_model(case, source, stages)
     from .maneuver import LevelFlight

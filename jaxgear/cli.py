@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import functools
 import math
 import pathlib
 import sys
@@ -35,6 +36,7 @@ import warnings
 from collections.abc import Callable
 
 from . import _cli_mission, _cli_modes, _cli_study
+from ._cli_base import EXIT_INPUT, EXIT_SOLVER, CLIError
 
 __all__ = [
     "EXIT_INPUT",
@@ -49,17 +51,7 @@ __all__ = [
     "prepare_case",
 ]
 
-EXIT_INPUT = 2
-EXIT_SOLVER = 3
 _MAX_CASES = 1001
-
-
-class CLIError(Exception):
-    """A user-facing error: printed as one line, exit code `code`."""
-
-    def __init__(self, message: str, code: int = EXIT_INPUT):
-        super().__init__(message)
-        self.code = code
 
 
 def parse_overloads(text: str) -> list[float]:
@@ -688,9 +680,13 @@ SUBCOMMANDS: list[Subcommand] = [
     Subcommand("mission", _cli_mission.HELP, _cli_mission.DESCRIPTION,
                _cli_mission.add_arguments, _cli_mission.run, parents=("common",)),
     Subcommand("modes", _cli_modes.MODES_HELP, _cli_modes.MODES_DESCRIPTION,
-               _cli_modes.modes_arguments, _cli_modes.run_modes),
+               _cli_modes.modes_arguments,
+               functools.partial(_cli_modes.run_modes, prepare_case=prepare_case,
+                                 build_model=build_model)),
     Subcommand("speed-sweep", _cli_modes.SWEEP_HELP, _cli_modes.SWEEP_DESCRIPTION,
-               _cli_modes.sweep_arguments, _cli_modes.run_sweep),
+               _cli_modes.sweep_arguments,
+               functools.partial(_cli_modes.run_sweep, prepare_case=prepare_case,
+                                 build_model=build_model)),
 ]
 
 
