@@ -1,7 +1,7 @@
 """Cost of four nonlinear rolling bearings against linear bearings, and the accuracy of the
 per-maneuver basis (docs/bearings.md#basis).
 
-Cases: the AGB with a 40 mm casing mesh, linear bearings (`agb`) and rolling bearings
+Cases: the AGB with a 40 mm casing mesh, linear bearings (`agb_linear`) and rolling bearings
 (`agb_rolling`: 6208 + NU208, NU210 + 6210). Measured (warm, best of `--repeat`, the runs of
 the two cases interleaved; the machine may be shared: say so when quoting):
 
@@ -10,10 +10,14 @@ the two cases interleaved; the machine may be shared: say so when quoting):
 - the per-maneuver basis: with the rolling bearings, summary metrics with (a) the build's
   basis (reference linearisation), (b) `jaxgear.loaded_model` (basis from the tangent at the
   loaded static state) and (c) every mode of the loaded system (the full-coordinate
-  reference: no modal truncation), and the relative errors of (a) and (b) against (c).
+  reference: no modal truncation), and the relative errors of (a) and (b) against (c);
+- with `--breakdown`: where `simulate`'s time goes, per case: the static equilibrium, the
+  reduced system's set-up (`_reduce`, which includes the statics), the integration loop
+  alone, the post-processing, and one right-hand-side evaluation (µs, 2000 evaluations in
+  one compiled loop), with the step counts.
 
-Run: `python benchmarks/bearings_cost.py [--duration 0.01] [--overloads 0,30]`; prints
-Markdown tables.
+Run: `python benchmarks/bearings_cost.py [--duration 0.01] [--overloads 0,30] [--breakdown]`;
+prints Markdown tables.
 """
 
 from __future__ import annotations
@@ -55,6 +59,69 @@ def _full_basis(model):
                        (jnp.asarray(Phi), jnp.asarray(w)))
 
 
+def _best(f, n):
+    jax.block_until_ready(f())  # compile
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f())
+        ts.append(time.perf_counter() - t0)
+    return min(ts)
+
+
+def _breakdown(models, man, kw, g, repeat, n_rhs=2000):
+    """Time of `simulate` split into its parts (module docstring), each compiled alone."""
+    import diffrax as dfx
+
+    from jaxgear import solve as S
+
+    rows = {}
+    for name, m in models.items():
+        ts, solver, ctrl, adj, max_steps, _, dt0 = S._solve_settings(
+            m, kw["duration"], kw["transient"], None, None, None, None, None, None, False)
+        mm = m.n_modes
+        stat = eqx.filter_jit(lambda m, man: S._static(m, man, 0.0, 1e-10, 1e-10, 50)[0])
+        red_f = eqx.filter_jit(lambda m, man, ts=ts: S._reduce(m, man, 0.5 * ts[0]))
+        red = red_f(m, man)
+
+        @eqx.filter_jit
+        def loop(man, red, ts=ts, solver=solver, ctrl=ctrl, adj=adj, ms=max_steps, dt0=dt0, mm=mm):
+            return dfx.diffeqsolve(dfx.ODETerm(S._vector_field), solver, t0=0.0, t1=ts[-1],
+                                   dt0=dt0, y0=jnp.zeros(2 * mm), args=(man, red),
+                                   saveat=dfx.SaveAt(ts=ts), stepsize_controller=ctrl,
+                                   adjoint=adj, max_steps=ms, throw=False)
+
+        sol = loop(man, red)
+
+        @eqx.filter_jit
+        def post(m, man, red, sol, ts=ts, mm=mm):
+            w = 2.0 * jnp.pi * m.f_mesh
+            return S._postprocess(m, man, red, ts, sol.ys[:, :mm] * S._Q_SCALE,
+                                  sol.ys[:, mm:] * (S._Q_SCALE * w), sol).q
+
+        @eqx.filter_jit
+        def rhs(man, red, y0):
+            body = lambda i, acc: acc + S._vector_field(1e-3 + 1e-6 * i, y0, (man, red))
+            return jax.lax.fori_loop(0, n_rhs, body, jnp.zeros_like(y0))
+
+        y0 = sol.ys[sol.ys.shape[0] // 2]
+        rows[name] = (
+            _best(lambda m=m: jg.simulate(m, man, **kw).q, repeat),
+            _best(lambda m=m, f=stat: f(m, man), repeat),
+            _best(lambda m=m, f=red_f: f(m, man).A_lin, repeat),
+            _best(lambda red=red: loop(man, red).ys, repeat),
+            _best(lambda m=m, red=red, sol=sol: post(m, man, red, sol), repeat),
+            _best(lambda red=red, y0=y0: rhs(man, red, y0), repeat) / n_rhs * 1e6,
+            int(sol.stats["num_steps"]))
+    names = ("simulate s", "static s", "reduce s (incl. static)", "loop s", "post s",
+             "one RHS µs", "steps")
+    print(f"| {g:g} g | " + " | ".join(models) + " | ratio |\n|---|---|---|---|")
+    for k, n in enumerate(names):
+        a, b = (rows[m][k] for m in models)
+        print(f"| {n} | {a:.4g} | {b:.4g} | {b / a:.2f} |")
+    print()
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=0.01)
@@ -63,12 +130,18 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-full", action="store_true", help="skip the full-coordinate runs")
     ap.add_argument("--cost-only", action="store_true", help="only the cost table")
+    ap.add_argument("--breakdown", action="store_true", help="only the breakdown of the cost")
     a = ap.parse_args()
     kw = {"duration": a.duration, "transient": a.transient}
     gs = [float(v) for v in a.overloads.split(",")]
-    lin = jg.build(_coarse(jg.cases.agb()))
+    lin = jg.build(_coarse(jg.cases.agb_linear()))
     rol = jg.build(_coarse(jg.cases.agb_rolling()))
     print(f"n_dof {lin.n_dof}; basis: linear {lin.n_modes}, rolling {rol.n_modes} vectors\n")
+    if a.breakdown:
+        for g in gs:
+            _breakdown({"linear": lin, "rolling": rol}, jg.LevelFlight(g * jg.G0), kw, g,
+                       a.repeat)
+        return
     print("| overload g | linear s | rolling s | ratio | steps linear | steps rolling |")
     print("|---|---|---|---|---|---|")
     for g in gs:
