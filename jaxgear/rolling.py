@@ -517,43 +517,12 @@ class RollingBearingSet(AbstractNonlinearElement):
         return jnp.stack([q[j:j + 6] - (q[c:c + 6] if c >= 0 else 0.0)
                           for j, c in zip(self.journal, self.bore)])
 
-    def relative(self, v: Float[Array, "d ..."]) -> Float[Array, "r ..."]:
-        """The relative motions (journal − bore, bearing after bearing) of `v` on `dofs`:
-        `x = S v` with the ±1 incidence matrix `S` (6 nb × len(dofs)), applied to a vector or
-        to the rows of a matrix (e.g. the basis rows `Φ_e`, giving `S Φ_e`). The generalised
-        force on `dofs` is `Sᵀ f` with `f` from :meth:`relative_force`."""
-        return self._rel(v).reshape((-1,) + v.shape[1:])
-
-    def relative_force(self, t, x, xdot):
-        """The force in relative coordinates, `f = −(F_b − K0 x − C0 ẋ)` per bearing, flat
-        `(6 nb,)` for the flat relative motions `x`, `ẋ` (:meth:`relative`): what a
-        reduced right-hand side projected once onto the relative motions evaluates
-        (`generalized_force` is `Sᵀ f`)."""
-        X, Xd = x.reshape(-1, 6), xdot.reshape(-1, 6)
-        return -self._relative_remainder(t, X, Xd).reshape(-1)
-
-    def relative_contact_force(self, t, x, xdot):
-        """The contact part of :meth:`relative_force`, `f_c = −(F_b − K_res x)`, flat `(6 nb,)`:
-        `relative_force = f_c + K_L x + C_L ẋ` with `(K_L, C_L)` from :meth:`relative_linear`."""
-        X, Xd = x.reshape(-1, 6), xdot.reshape(-1, 6)
-        return -self.table.loads(X, Xd, t).reshape(-1)
-
-    def relative_linear(self):
-        """The linear part of :meth:`relative_force`: the block-diagonal
-        `K_L = diag(K0_i − diag K_res,i)` and `C_L = diag(C0_i)`, `(6 nb, 6 nb)` each. A
-        reduced right-hand side folds them into its constant operators once and evaluates
-        only the contacts (:meth:`relative_contact_force`) per step."""
-        KL = jax.scipy.linalg.block_diag(*(self.K0 - jax.vmap(jnp.diag)(self.K_res)))
-        return KL, jax.scipy.linalg.block_diag(*self.C0)
-
-    def _relative_remainder(self, t, X, Xd):
+    def _remainder(self, t, q, qdot):
+        X, Xd = self._rel(q), self._rel(qdot)
         F = self.table.loads(X, Xd, t) + self.K_res * X
         # elementwise products and sums (no matrix products: see the class docstring)
-        return (F - jnp.sum(self.K0 * X[:, None, :], axis=-1)
-                - jnp.sum(self.C0 * Xd[:, None, :], axis=-1))
-
-    def _remainder(self, t, q, qdot):
-        R = self._relative_remainder(t, self._rel(q), self._rel(qdot))
+        R = (F - jnp.sum(self.K0 * X[:, None, :], axis=-1)
+             - jnp.sum(self.C0 * Xd[:, None, :], axis=-1))
         parts = []
         for i, c in enumerate(self.bore):
             parts.append(-R[i])

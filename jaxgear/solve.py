@@ -41,7 +41,6 @@ from jaxtyping import Array, ArrayLike, Float
 from ._linsolve import ShardableLU
 from .bearing import bearing_load_components
 from .gearbox import (
-    AbstractNonlinearElement,
     BaseLoads,
     Gearbox,
     element_forces,
@@ -340,23 +339,6 @@ def _ramp(t, t_ramp):
     return jnp.where(t_ramp > 0, x * x * (3.0 - 2.0 * x), 1.0)
 
 
-class _InRelativeCoordinates(AbstractNonlinearElement):
-    """A nonlinear element with relative coordinates (`relative`, `relative_contact_force`,
-    `relative_linear`; the rolling-bearing set) evaluated on them: `generalized_force` takes
-    the relative motions' state and returns the contact part of the force on them (`_reduce`
-    projects the basis onto the relative motions and folds the linear part into the reduced
-    operators)."""
-
-    element: AbstractNonlinearElement
-    dofs: tuple[int, ...] = eqx.field(static=True)  # () (the relative coordinates)
-
-    def generalized_force(self, t, q, qdot, ramp):
-        return self.element.relative_contact_force(t, q, qdot)
-
-    def static_force(self, q):
-        raise NotImplementedError("the statics use the element on its own DOFs")
-
-
 class _Reduced(eqx.Module):
     """The reduced system, assembled once per solve (inside jit); the `args` of the ODE.
 
@@ -368,14 +350,14 @@ class _Reduced(eqx.Module):
     t_ramp: Array
     Phi: Array
     q_s: Array
-    A_lin: Array  # M_r⁻¹ [K_r  C_r] (+ steady rotating-frame terms, − folded bearing parts), (m, 2m)
-    c: Array  # M_r⁻¹ Φᵀ (K q_s − T) (+ steady base loads, − folded bearing parts), (m,)
+    A_lin: Array  # M_r⁻¹ [K_r  C_r] (+ steady rotating-frame terms), (m, 2m)
+    c: Array  # M_r⁻¹ Φᵀ (K q_s − T) (+ steady base loads), (m,)
     base: BaseLoads  # the base-load operator projected by M_r⁻¹ Φᵀ
     Phi_P: Array  # Φ rows of the node translations (3k, m)
     u_s: Array  # static node translations (3k,)
     elements: tuple  # the nonlinear elements (run-time mesh form first)
-    el_q_s: tuple  # q_s on each element's DOFs (or its relative coordinates)
-    el_Phi: tuple  # Φ rows of each element's DOFs (or their relative combinations S Φ_e)
+    el_q_s: tuple  # q_s on each element's DOFs
+    el_Phi: tuple  # Φ rows of each element's DOFs
     el_B: tuple  # M_r⁻¹ Φ_eᵀ of each element
     result: RESULTS  # of the static equilibrium
     valid: Array  # static equilibrium converged, inside the model's range (else the ODE is η̇ = 0)
@@ -411,24 +393,6 @@ def _reduce(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> _Reduced:
         c, A_lin = base.fold(c, A_lin, maneuver, u_s, Phi_P)
     elements = nonlinear_elements(model, runtime=True)
     el_idx = [np.asarray(e.dofs) for e in elements]
-    # each element's state q_e = q_s,e + Φ_e η and its force back-projection M_r⁻¹ Φ_eᵀ; an
-    # element with relative coordinates (the rolling bearings: journal − bore) is projected
-    # onto them once here, x = S q_s,e + (S Φ_e) η, so that each evaluation multiplies the
-    # 6 nb relative rows of the basis instead of the 12 nb rows of its DOFs; its linear part
-    # (the folded linearisation and the residual stiffness, constant) is folded into c and
-    # A_lin once, so that each evaluation computes only the contacts
-    el_q_s, el_Phi = [], []
-    for k, (e, i) in enumerate(zip(elements, el_idx)):
-        qs_e, Phi_e = q_s[i], Phi[i, :]
-        if hasattr(e, "relative_contact_force"):
-            elements = elements[:k] + (_InRelativeCoordinates(element=e, dofs=()),) + elements[k + 1:]
-            qs_e, Phi_e = e.relative(qs_e), e.relative(Phi_e)
-            KL, CL = e.relative_linear()
-            B = Minv @ Phi_e.T
-            c = c - B @ (KL @ qs_e)
-            A_lin = A_lin - jnp.concatenate([B @ (KL @ Phi_e), B @ (CL @ Phi_e)], axis=1)
-        el_q_s.append(qs_e)
-        el_Phi.append(Phi_e)
     valid = result == RESULTS.successful
     for el, dofs in zip(model.meshes, model.meshes_dofs):  # every mesh inside its fits' range
         da_s = el.mesh.center_distance_offset(q_s[np.asarray(dofs)])
@@ -446,9 +410,9 @@ def _reduce(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> _Reduced:
         Phi_P=Phi_P,
         u_s=u_s,
         elements=elements,
-        el_q_s=tuple(el_q_s),
-        el_Phi=tuple(el_Phi),
-        el_B=tuple(Minv @ P.T for P in el_Phi),
+        el_q_s=tuple(q_s[i] for i in el_idx),
+        el_Phi=tuple(Phi[i, :] for i in el_idx),
+        el_B=tuple(Minv @ Phi[i, :].T for i in el_idx),
         result=result,
         valid=valid,
         w_ref=2.0 * math.pi * model.f_mesh,

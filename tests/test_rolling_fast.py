@@ -86,26 +86,6 @@ def test_one_element_for_all_bearings_equals_one_per_bearing():
         d = np.asarray(b.dofs)
         F0 = F0.at[d].add(e.generalized_force(0.004, q[d], qd[d], 1.0))
     assert float(jnp.max(jnp.abs(F - F0))) <= 1e-12 * float(jnp.max(jnp.abs(F0)))
-    # the relative-coordinate form of the run-time right-hand side: the generalised force is
-    # Sᵀ f (S: journal − bore incidence, written out here), f its contact part plus the
-    # linear part (folded into the reduced operators)
-    qe, qde = q[np.asarray(s.dofs)], qd[np.asarray(s.dofs)]
-    S = np.zeros((18, len(s.dofs)))
-    for i, (j, c) in enumerate(((0, 6), (12, None), (18, 24))):
-        jj = [k for k, d in enumerate(s.dofs) if d in range(j, j + 6)]
-        S[6 * i:6 * i + 6, jj] = np.eye(6)
-        if c is not None:
-            S[6 * i:6 * i + 6, [k for k, d in enumerate(s.dofs) if d in range(c, c + 6)]] = -np.eye(6)
-    x, xd = s.relative(qe), s.relative(qde)
-    np.testing.assert_array_equal(np.asarray(x), S @ np.asarray(qe))
-    np.testing.assert_array_equal(np.asarray(s.relative(jnp.stack([qe, qde], axis=1))),
-                                  np.stack([x, xd], axis=1))
-    f = s.relative_force(0.004, x, xd)
-    g = s.generalized_force(0.004, qe, qde, 1.0)
-    assert float(jnp.max(jnp.abs(S.T @ f - g))) <= 1e-12 * float(jnp.max(jnp.abs(g)))
-    KL, CL = s.relative_linear()
-    f2 = s.relative_contact_force(0.004, x, xd) + KL @ x + CL @ xd
-    assert float(jnp.max(jnp.abs(f2 - f))) <= 1e-12 * float(jnp.max(jnp.abs(f)))
 
 
 @pytest.fixture(scope="module")
@@ -138,45 +118,3 @@ def test_cage_speed_follows_tree_at_on_the_speed(rigid_rolling):
     for k in L1:
         if k.endswith("_L10h"):
             assert float(L2[k]) == pytest.approx(float(Lb[k]), rel=1e-9)
-
-
-@pytest.mark.slow  # builds the coarse AGB with rolling bearings (~40 s on the loaded machine)
-def test_reduced_right_hand_side_equals_full_coordinates():
-    """The reduced right-hand side (rolling bearings projected onto their relative motions,
-    their linear part folded into the reduced operators) against the reduced equations
-    written out in full coordinates, with a casing (bearing bores on casing DOFs)."""
-    from conftest import coarse
-
-    from jaxgear.gearbox import nonlinear_force
-    from jaxgear.solve import _accel, _reduce
-
-    model = jg.build(coarse(jg.cases.agb_rolling()))
-    man = jg.LevelFlight(jnp.array([0.0, 20 * jg.G0, 3 * jg.G0]))
-    red = eqx.filter_jit(_reduce)(model, man, 1e-3)
-    Phi, q_s = np.asarray(model.basis), red.q_s
-    M, K, C = model.mass_matrix(), model.stiffness_matrix(), model.damping_matrix()
-    Minv = jnp.linalg.inv(Phi.T @ M @ Phi)
-    els = nonlinear_elements(model, runtime=True)
-    base = model.base_loads()
-    idx = np.asarray(base.idx)
-    Cr = Phi.T @ C @ Phi + 2.0 * model.modal_damping_ratio * jnp.diag(model.basis_omega)
-
-    @eqx.filter_jit
-    def full(t, eta, etad):
-        q, qd = q_s + Phi @ eta, Phi @ etad
-        F = (model.torque_vector() - K @ q + base(man, t, q[idx], qd[idx])
-             + nonlinear_force(els, t, q, qd, jnp.clip(t / 1e-3, 0, 1) ** 2
-                               * (3 - 2 * jnp.clip(t / 1e-3, 0, 1))))
-        return Minv @ (Phi.T @ F) - Minv @ (Cr @ etad)
-
-    rng = np.random.default_rng(3)
-    m = model.n_modes
-    for t in (2e-4, 3e-3):
-        eta = jnp.asarray(rng.normal(size=m) * 2e-6)
-        etad = jnp.asarray(rng.normal(size=m) * 2e-3)
-        a, a_ref = eqx.filter_jit(_accel)(man, red, t, eta, etad), full(t, eta, etad)
-        # the terms cancel at the static state: compare with the size of the largest one
-        # (the static bearing load projected)
-        scale = float(jnp.max(jnp.abs(Minv @ (Phi.T @ (K @ q_s)))))
-        assert float(jnp.max(jnp.abs(a - a_ref))) <= 1e-9 * scale
-        assert float(jnp.max(jnp.abs(a - a_ref))) <= 1e-6 * float(jnp.max(jnp.abs(a_ref)))
