@@ -12,7 +12,7 @@ the two cases interleaved; the machine may be shared: say so when quoting):
   loaded static state) and (c) every mode of the loaded system (the full-coordinate
   reference: no modal truncation), and the relative errors of (a) and (b) against (c);
 - with `--breakdown`: where `simulate`'s time goes, per case: the static equilibrium, the
-  reduced system's set-up (`_reduce`, which includes the statics), the integration loop
+  reduced system's set-up (`reduce_system`, which includes the statics), the integration loop
   alone, the post-processing, and one right-hand-side evaluation (µs, 2000 evaluations in
   one compiled loop), with the step counts.
 
@@ -81,12 +81,12 @@ def _breakdown(models, man, kw, g, repeat, n_rhs=2000):
             m, kw["duration"], kw["transient"], None, None, None, None, None, None, False)
         mm = m.n_modes
         stat = eqx.filter_jit(lambda m, man: S._static(m, man, 0.0, 1e-10, 1e-10, 50)[0])
-        red_f = eqx.filter_jit(lambda m, man, ts=ts: S._reduce(m, man, 0.5 * ts[0]))
+        red_f = eqx.filter_jit(lambda m, man, ts=ts: S.reduce_system(m, man, 0.5 * ts[0]))
         red = red_f(m, man)
 
         @eqx.filter_jit
         def loop(man, red, ts=ts, solver=solver, ctrl=ctrl, adj=adj, ms=max_steps, dt0=dt0, mm=mm):
-            return dfx.diffeqsolve(dfx.ODETerm(S._vector_field), solver, t0=0.0, t1=ts[-1],
+            return dfx.diffeqsolve(dfx.ODETerm(S.reduced_vector_field), solver, t0=0.0, t1=ts[-1],
                                    dt0=dt0, y0=jnp.zeros(2 * mm), args=(man, red),
                                    saveat=dfx.SaveAt(ts=ts), stepsize_controller=ctrl,
                                    adjoint=adj, max_steps=ms, throw=False)
@@ -101,7 +101,7 @@ def _breakdown(models, man, kw, g, repeat, n_rhs=2000):
 
         @eqx.filter_jit
         def rhs(man, red, y0):
-            body = lambda i, acc: acc + S._vector_field(1e-3 + 1e-6 * i, y0, (man, red))
+            body = lambda i, acc: acc + S.reduced_vector_field(1e-3 + 1e-6 * i, y0, (man, red))
             return jax.lax.fori_loop(0, n_rhs, body, jnp.zeros_like(y0))
 
         y0 = sol.ys[sol.ys.shape[0] // 2]

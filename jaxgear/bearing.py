@@ -17,7 +17,9 @@ ground) and two methods,
 
 A bearing whose force depends on its shaft's speed overrides `with_shaft_speed(omega)`
 (by default the bearing itself): the build and the gearbox call it for every bearing with
-the spin speed derived from the model's one stored speed.
+the spin speed derived from the model's one stored speed. A class that evaluates all its
+bearings faster as one vectorised element overrides `run_time_group` (the rolling bearings
+do); by default each bearing is its own element.
 
 The class attribute `linear` (default False) says that `force` *is* its linearisation
 (``F_b = K x + C ẋ`` for every x): the gearbox then folds the bearing into its constant
@@ -32,13 +34,17 @@ elements that the right-hand side, the static equilibrium and the post-processin
 from __future__ import annotations
 
 import abc
-from typing import ClassVar
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, ClassVar
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
+
+if TYPE_CHECKING:
+    from .gearbox import AbstractNonlinearElement
 
 __all__ = ["AbstractBearing", "LinearBearing", "bearing_load_components"]
 
@@ -93,6 +99,17 @@ class AbstractBearing(eqx.Module):
         bearing is returned unchanged."""
         del omega
         return self
+
+    @classmethod
+    def run_time_group(cls, bearings: Sequence[AbstractBearing]) -> AbstractNonlinearElement | None:
+        """One nonlinear element that evaluates `bearings` (all of this class, speeds set)
+        together during a solve, or None (the default): each bearing then has its own
+        coupling (:class:`jaxgear.gearbox.BearingCoupling`). A class whose force is cheaper
+        vectorised over its bearings overrides it (the rolling bearings'
+        :class:`jaxgear.rolling.RollingBearingSet`); the static equilibrium and the reference
+        forms always use the per-bearing couplings."""
+        del bearings
+        return None
 
     @property
     def dofs(self) -> tuple[int, ...]:

@@ -65,6 +65,7 @@ __all__ = [
     "MeshCoupling",
     "base_loads",
     "element_forces",
+    "model_bearings",
     "nonlinear_elements",
     "nonlinear_force",
     "skew",
@@ -490,21 +491,23 @@ def nonlinear_elements(model: Gearbox, *, runtime: bool = False) -> tuple[Abstra
     - `runtime`: use the run-time form of the mesh force (:class:`RuntimeMesh`, fitted here:
       call once per solve) instead of the reference `GearMesh.force`.
     """
-    from .rolling import RollingBearing, RollingBearingSet, model_bearings
-
     out: list[AbstractNonlinearElement] = []
     for el, dofs in zip(model.meshes, model.meshes_dofs):
         force_model = el.runtime() if runtime else el
         out.append(MeshCoupling(element=el, force_model=force_model, dofs=dofs))
-    # rolling bearings: speeds from model.speed; at run time all in one vectorised element
+    # bearings: speeds from model.speed; at run time a class may evaluate all its bearings as
+    # one element (AbstractBearing.run_time_group: the rolling bearings' vectorised set)
     bearings = model_bearings(model)
-    fused = [b for b in bearings if runtime and isinstance(b, RollingBearing)]
+    groups: dict[type, list[AbstractBearing]] = {}
     for b in bearings:
-        if not b.linear and not (runtime and isinstance(b, RollingBearing)):
+        if not b.linear:
+            groups.setdefault(type(b), []).append(b)
+    fused = {cls: cls.run_time_group(bs) if runtime else None for cls, bs in groups.items()}
+    for b in bearings:
+        if not b.linear and fused[type(b)] is None:
             K0, C0 = b.fold_linearisation()
             out.append(BearingCoupling(bearing=b, K0=K0, C0=C0, dofs=b.dofs))
-    if fused:
-        out.append(RollingBearingSet.of(fused))
+    out.extend(el for el in fused.values() if el is not None)
     return tuple(out)
 
 
@@ -548,3 +551,20 @@ def nonlinear_force(
     for i, g in zip(idx, gs):
         F = F.at[i].add(g)
     return F
+
+
+def _shaft_index(model: Gearbox, b: AbstractBearing) -> int:
+    d = b.shaft_dofs[0]
+    for i, (s, o) in enumerate(zip(model.substructures, model.offsets)):
+        if o <= d < o + s.n_dof:
+            return i
+    raise ValueError(f"bearing {b.name!r}: journal DOF {d} is on no substructure")
+
+
+def model_bearings(model: Gearbox) -> tuple[AbstractBearing, ...]:
+    """`model.bearings`, every rolling bearing with its shaft and cage speed derived from the
+    model's one stored speed (`model.spin` of its shaft), so that `eqx.tree_at` on
+    `model.speed` reaches the cage (the varying-compliance frequency) and the lives in hours
+    (`AbstractBearing.with_shaft_speed`: other bearings are returned as they are)."""
+    spin = model.spin
+    return tuple(b.with_shaft_speed(spin[_shaft_index(model, b)]) for b in model.bearings)

@@ -31,7 +31,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .rolling import RollingBearing, model_bearings
+from .gearbox import model_bearings
+from .rolling import RollingBearing
 
 __all__ = [
     "ISO281_DEEP_GROOVE",

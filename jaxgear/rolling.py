@@ -40,6 +40,7 @@ never a hand formula. The contact constants follow from Hertz theory
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import equinox as eqx
 import jax
@@ -58,7 +59,6 @@ __all__ = [
     "hertz_point_stress",
     "line_contact_constant",
     "loaded_model",
-    "model_bearings",
     "reference_linearisation",
 ]
 
@@ -294,6 +294,12 @@ class RollingBearing(AbstractBearing):
             K = jnp.concatenate([K, jnp.full(2 * c.shape[0], Kf)])
         return delta, G, K
 
+
+    @classmethod
+    def run_time_group(cls, bearings: Sequence[AbstractBearing]) -> RollingBearingSet:
+        """All the model's rolling bearings of this class in one vectorised element during a
+        solve (:class:`RollingBearingSet`): one evaluation of every contact per step."""
+        return RollingBearingSet.of(list(bearings))
     def _contact_loads(self, delta, K):
         return _smoothed_loads(delta, K, self.smoothing, self.exponent)
 
@@ -537,23 +543,6 @@ class RollingBearingSet(AbstractNonlinearElement):
         return self._remainder(0.0, q, jnp.zeros_like(q))
 
 
-def _shaft_index(model, b) -> int:
-    d = b.shaft_dofs[0]
-    for i, (s, o) in enumerate(zip(model.substructures, model.offsets)):
-        if o <= d < o + s.n_dof:
-            return i
-    raise ValueError(f"bearing {b.name!r}: journal DOF {d} is on no substructure")
-
-
-def model_bearings(model) -> tuple[AbstractBearing, ...]:
-    """`model.bearings`, every rolling bearing with its shaft and cage speed derived from the
-    model's one stored speed (`model.spin` of its shaft), so that `eqx.tree_at` on
-    `model.speed` reaches the cage (the varying-compliance frequency) and the lives in hours
-    (`AbstractBearing.with_shaft_speed`: other bearings are returned as they are)."""
-    spin = model.spin
-    return tuple(b.with_shaft_speed(spin[_shaft_index(model, b)]) for b in model.bearings)
-
-
 @eqx.filter_jit
 def _linearise_many(b, states):
     return jax.vmap(b.linearise)(states)
@@ -620,7 +609,7 @@ def loaded_model(model, maneuver, *, n_modes: int | None = None):
     """
     import jax.numpy as jnp
 
-    from ._build import ritz_basis
+    from .basis import ritz_basis
     from .solve import static_equilibrium
 
     q = static_equilibrium(model, maneuver)

@@ -44,6 +44,7 @@ from .gearbox import (
     BaseLoads,
     Gearbox,
     element_forces,
+    model_bearings,
     nonlinear_elements,
     nonlinear_force,
 )
@@ -202,7 +203,7 @@ _S = 2.0**-20  # Newton unknown q / 2^-20 (~1 µm): a power of two, so the scali
 
 def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps):
     """Static equilibrium and its result code: the one implementation, for
-    :func:`static_equilibrium` and the solve's start (`_reduce`)."""
+    :func:`static_equilibrium` and the solve's start (`reduce_system`)."""
     K = model.stiffness_matrix()
     n = model.n_dof
     zeros = jnp.zeros(n)
@@ -333,13 +334,13 @@ def _static_jit(model, maneuver, t, rtol, atol, max_steps, throw):
                         "jaxgear.static_equilibrium: " + RESULTS[RESULTS.static_equilibrium_failed])
 
 
-def _ramp(t, t_ramp):
+def startup_ramp(t, t_ramp):
     """Smooth start-up ramp 0 → 1 over [0, t_ramp] (C¹ smoothstep; exactly 1 afterwards)."""
     x = jnp.clip(t / jnp.maximum(t_ramp, 1e-30), 0.0, 1.0)
     return jnp.where(t_ramp > 0, x * x * (3.0 - 2.0 * x), 1.0)
 
 
-class _Reduced(eqx.Module):
+class ReducedSystem(eqx.Module):
     """The reduced system, assembled once per solve (inside jit); the `args` of the ODE.
 
     Everything the right-hand side needs is pre-multiplied by $(Φ^TMΦ)^{-1}$, so that one
@@ -367,7 +368,7 @@ class _Reduced(eqx.Module):
     speed: Array | None = None  # the driving-shaft speed (external load frequency)
 
 
-def _reduce(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> _Reduced:
+def reduce_system(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> ReducedSystem:
     # the basis is a leaf: constant for every stored parameter, and differentiable when the
     # geometry rebuilds it (jaxgear.geometry)
     Phi = model.basis
@@ -400,7 +401,7 @@ def _reduce(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> _Reduced:
     load_B = None
     if maneuver.forced:  # a periodic external load on one node (maneuver.PeriodicLoad)
         load_B = Minv @ Phi[np.asarray(model.node_dofs[maneuver.node]), :].T
-    return _Reduced(
+    return ReducedSystem(
         t_ramp=jnp.asarray(t_ramp, dtype=float),
         Phi=Phi,
         q_s=q_s,
@@ -422,10 +423,10 @@ def _reduce(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> _Reduced:
     )
 
 
-def _accel(maneuver, red: _Reduced, t, eta, etad):
+def reduced_accel(maneuver, red: ReducedSystem, t, eta, etad):
     """η̈ of the reduced equations (module docstring) at time `t`."""
     acc = -red.c - red.A_lin @ jnp.concatenate([eta, etad])
-    if not red.base_folded:  # a steady maneuver has its base loads in c and A_lin (_reduce)
+    if not red.base_folded:  # a steady maneuver has its base loads in c and A_lin (reduce_system)
         if maneuver.rotating:  # the node translations enter the rotating-frame terms only
             u, ud = red.u_s + red.Phi_P @ eta, red.Phi_P @ etad
         else:
@@ -434,25 +435,25 @@ def _accel(maneuver, red: _Reduced, t, eta, etad):
     if maneuver.forced:  # zero-mean periodic external load (maneuver.PeriodicLoad)
         acc = acc + red.load_B @ maneuver.external_load(t, red.speed)
     states = [(q0 + P @ eta, P @ etad) for q0, P in zip(red.el_q_s, red.el_Phi)]
-    for B, g in zip(red.el_B, element_forces(red.elements, t, states, _ramp(t, red.t_ramp))):
+    for B, g in zip(red.el_B, element_forces(red.elements, t, states, startup_ramp(t, red.t_ramp))):
         acc = acc + B @ g
     return acc
 
 
-def _vector_field(t, y, args):
+def reduced_vector_field(t, y, args):
     """The scaled first-order ODE of the reduced system; `args = (maneuver, reduced)`."""
     maneuver, red = args
     m = red.Phi.shape[1]
     w_ref = red.w_ref
     eta = y[:m] * _Q_SCALE
     etad = y[m:] * (_Q_SCALE * w_ref)
-    etadd = _accel(maneuver, red, t, eta, etad)
+    etadd = reduced_accel(maneuver, red, t, eta, etad)
     f = jnp.concatenate([y[m:] * w_ref, etadd / (_Q_SCALE * w_ref)])
     # a static state outside the model's range is reported (RESULTS); integrate nothing then
     return jnp.where(red.valid, f, 0.0)
 
 
-_batched_vector_field = eqx.filter_vmap(_vector_field, in_axes=(None, 0, 0))
+_batched_vector_field = eqx.filter_vmap(reduced_vector_field, in_axes=(None, 0, 0))
 
 
 # --------------------------------------------------------------------------------- simulate
@@ -572,21 +573,21 @@ def _simulate(model, maneuver, ts, solver, controller, adjoint, max_steps, throw
         # one ODE for the whole batch (state (B, 2m)): a single adaptive step sequence with
         # the error norm over all cases, so the loop predicate is not batched (a vmapped
         # while loop would select every loop-carried buffer at every step)
-        red = eqx.filter_vmap(lambda man: _reduce(model, man, 0.5 * ts[0]))(maneuver)
+        red = eqx.filter_vmap(lambda man: reduce_system(model, man, 0.5 * ts[0]))(maneuver)
         y0 = jnp.zeros((red.q_s.shape[0], 2 * m))
         term = dfx.ODETerm(_batched_vector_field)
     elif initial_state is None:
-        red = _reduce(model, maneuver, 0.5 * ts[0])
+        red = reduce_system(model, maneuver, 0.5 * ts[0])
         y0 = jnp.zeros(2 * m)
-        term = dfx.ODETerm(_vector_field)
+        term = dfx.ODETerm(reduced_vector_field)
     else:  # a given state at t = 0: no start-up ramp, η₀ = (ΦᵀMΦ)⁻¹ΦᵀM(q₀ − q_s)
-        red = _reduce(model, maneuver, 0.0)
+        red = reduce_system(model, maneuver, 0.0)
         PM = red.Phi.T @ model.mass_matrix()
         Mr = PM @ red.Phi
         eta0 = jnp.linalg.solve(Mr, PM @ (initial_state[0] - red.q_s))
         etad0 = jnp.linalg.solve(Mr, PM @ initial_state[1])
         y0 = jnp.concatenate([eta0 / _Q_SCALE, etad0 / (_Q_SCALE * red.w_ref)])
-        term = dfx.ODETerm(_vector_field)
+        term = dfx.ODETerm(reduced_vector_field)
     sol = dfx.diffeqsolve(
         term,
         solver,
@@ -663,7 +664,7 @@ def _postprocess(model, maneuver, red, ts, eta, etad, sol) -> Response:
     Phi = red.Phi
     q = red.q_s[None, :] + eta @ Phi.T
     qdot = etad @ Phi.T
-    etadd = jax.vmap(lambda t, e, ed: _accel(maneuver, red, t, e, ed))(ts, eta, etad)
+    etadd = jax.vmap(lambda t, e, ed: reduced_accel(maneuver, red, t, e, ed))(ts, eta, etad)
     if model.measurement_dofs is None:  # rigid ground: no casing, no accelerometer
         accel = jnp.zeros((ts.shape[0], 6))
     else:
@@ -672,7 +673,6 @@ def _postprocess(model, maneuver, red, ts, eta, etad, sol) -> Response:
     mesh_out = jax.vmap(model.mesh.outputs)(ts, q[:, md], qdot[:, md])
     extra = tuple(jax.vmap(el.outputs)(ts, q[:, np.asarray(d)], qdot[:, np.asarray(d)])
                   for el, d in zip(model.meshes[1:], model.extra_mesh_dofs))
-    from .rolling import model_bearings  # rolling bearings' speeds follow model.speed
 
     loads = jnp.stack([jax.vmap(b.load)(q, qdot, ts) for b in model_bearings(model)], axis=1)
     ni, no = model.node_dofs["power_input"], model.node_dofs["power_output"]

@@ -40,7 +40,7 @@ so sweeping up and down shows the hysteresis of a softening (contact-loss) reson
 Derivatives: forward mode (`jax.jvp`, `jax.jacfwd`) and, with fixed steps (the default),
 reverse mode (`jax.grad`) through :func:`steady_state` and :func:`periodic_orbit`; with
 adaptive steps (`steps_per_mesh_period=None`) forward mode only. The reduced equations are
-those of `jaxgear.solve` (its `_reduce`, one implementation) with the start-up ramp off;
+those of `jaxgear.solve` (its `reduce_system`, one implementation) with the start-up ramp off;
 derivatives with respect to the speed include the motion of the step times with the period
 (:func:`_mesh_time_term`).
 """
@@ -63,11 +63,18 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .bearing import bearing_load_components
 from .gear.runtime import RuntimeMesh
-from .gear.runtime import _evaluate as _runtime_mesh_force
+from .gear.runtime import evaluate_mesh as _runtime_mesh_force
 from .gearbox import Gearbox
 from .maneuver import AbstractManeuver, LevelFlight, PeriodicLoad, RotatingBase
 from .results import RESULTS
-from .solve import Response, UnrolledTsit5, _accel, _ramp, _reduce, _vector_field
+from .solve import (
+    Response,
+    UnrolledTsit5,
+    reduce_system,
+    reduced_accel,
+    reduced_vector_field,
+    startup_ramp,
+)
 from .units import RPM
 
 try:  # the implicit-function-theorem rule of optimistix.ImplicitAdjoint
@@ -472,13 +479,13 @@ def _osc_field(t, y, osc):
 # --------------------------------------------------------------- the gearbox, reduced
 
 
-# The reduced equations are those of `jaxgear.solve` (one implementation: `_reduce`, its
-# right-hand side `_vector_field` and `_accel`), with the start-up ramp off (t_ramp = 0: the
+# The reduced equations are those of `jaxgear.solve` (one implementation: `reduce_system`, its
+# right-hand side `reduced_vector_field` and `reduced_accel`), with the start-up ramp off (t_ramp = 0: the
 # excitation is fully on from t = 0). `args = (maneuver, reduced)`.
 
 
 def _system(model: Gearbox, maneuver: AbstractManeuver):
-    return _reduce(model, maneuver, 0.0)
+    return reduce_system(model, maneuver, 0.0)
 
 
 @eqx.filter_custom_jvp
@@ -506,7 +513,7 @@ def _mesh_time_term_jvp(primals, tangents):
     m = red.Phi.shape[1]
     eta = y[:m] * _Q_SCALE
     etad = y[m:] * (_Q_SCALE * red.w_ref)
-    ramp = jax.lax.stop_gradient(_ramp(t, red.t_ramp))
+    ramp = jax.lax.stop_gradient(startup_ramp(t, red.t_ramp))
 
     def mesh_acc(tt):
         acc = jnp.zeros(m)
@@ -524,8 +531,8 @@ def _mesh_time_term_jvp(primals, tangents):
 
 def _gearbox_field(t, y, args):
     """The reduced right-hand side of `jaxgear.solve` with the mesh force's time term in its
-    derivatives (:func:`_mesh_time_term`; the values are those of `_vector_field`)."""
-    return _vector_field(t, y, args) + _mesh_time_term(t, y, args)
+    derivatives (:func:`_mesh_time_term`; the values are those of `reduced_vector_field`)."""
+    return reduced_vector_field(t, y, args) + _mesh_time_term(t, y, args)
 
 
 # --------------------------------------------------------------------------- periods
@@ -606,7 +613,7 @@ def _sample(model, maneuver, s, y0, period, n_samples, ode, steps=None):
     etad = ys[:, m:] * (_Q_SCALE * s.w_ref)
     q = s.q_s[None, :] + eta @ s.Phi.T
     qdot = etad @ s.Phi.T
-    etadd = jax.vmap(lambda t, e, ed: _accel(maneuver, s, t, e, ed))(ts, eta, etad)
+    etadd = jax.vmap(lambda t, e, ed: reduced_accel(maneuver, s, t, e, ed))(ts, eta, etad)
     if model.measurement_dofs is None:
         accel = jnp.zeros((n_samples, 6))
     else:

@@ -200,20 +200,20 @@ def test_steady_rotation_folded_into_linear_operators(agb):
 
     _, model = agb
     man = jg.RotatingBase(7.8, 58.6)
-    red = solve._reduce(model, man, 0.01)
+    red = solve.reduce_system(model, man, 0.01)
     assert red.base_folded
     # the same motion as a GeneralManeuver (not marked steady: terms formed per evaluation)
     gen = jg.GeneralManeuver(acceleration=lambda t: man.a_eff(t) - jnp.array([0.0, jg.G0, 0.0]),
                              omega_fn=man.omega)
     np.testing.assert_allclose(np.asarray(gen.a_eff(0.3)), np.asarray(man.a_eff(0.3)), rtol=1e-14)
-    unf = solve._reduce(model, gen, 0.01)
+    unf = solve.reduce_system(model, gen, 0.01)
     assert not unf.base_folded
     rng = np.random.default_rng(3)
     for _ in range(3):
         eta = jnp.asarray(1e-6 * rng.standard_normal(model.n_modes))
         etad = jnp.asarray(1e-3 * rng.standard_normal(model.n_modes))
-        a = solve._accel(man, red, 0.013, eta, etad)
-        b = solve._accel(gen, unf, 0.013, eta, etad)
+        a = solve.reduced_accel(man, red, 0.013, eta, etad)
+        b = solve.reduced_accel(gen, unf, 0.013, eta, etad)
         assert float(jnp.max(jnp.abs(a - b))) < 1e-10 * float(jnp.max(jnp.abs(b)))
 
 

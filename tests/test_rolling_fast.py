@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import jaxgear as jg
-from jaxgear.gearbox import BearingCoupling, nonlinear_elements
-from jaxgear.rolling import RollingBearingSet, model_bearings
+from jaxgear.gearbox import BearingCoupling, model_bearings, nonlinear_elements
+from jaxgear.rolling import RollingBearingSet
 
 
 @eqx.filter_jit

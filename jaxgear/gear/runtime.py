@@ -213,7 +213,7 @@ def _tabulated_stiffness(rt, phase, da):
     return (T @ gi) * scale, st.mean(da) * scale
 
 
-def _evaluate(rt: RuntimeMesh, t, q, qd, ramp, partials: bool):
+def evaluate_mesh(rt: RuntimeMesh, t, q, qd, ramp, partials: bool):
     gm = rt.mesh
     e_d = rt.e_d
     Q2 = jnp.stack([q, qd], axis=1)  # (12, 2)
@@ -262,14 +262,14 @@ def _evaluate(rt: RuntimeMesh, t, q, qd, ramp, partials: bool):
 
 @eqx.filter_custom_jvp
 def _force(rt, t, q, qd, ramp):
-    return _evaluate(rt, t, q, qd, ramp, partials=False)
+    return evaluate_mesh(rt, t, q, qd, ramp, partials=False)
 
 
 @_force.def_jvp
 def _force_jvp(primals, tangents):
     rt, t, q, qd, ramp = primals
     d_rt, _, dq, dqd, _ = tangents  # t and ramp are stop_gradient'ed by the caller
-    g, (V, Vp, F, F_q, F_qd) = _evaluate(rt, t, q, qd, ramp, partials=True)
+    g, (V, Vp, F, F_q, F_qd) = evaluate_mesh(rt, t, q, qd, ramp, partials=True)
     dg = jnp.zeros_like(g)
     if dq is not None:
         dg = dg - V * (F_q @ dq) - (F * (rt.e_d @ dq)) * Vp
@@ -284,7 +284,7 @@ def _force_jvp(primals, tangents):
             rt_dyn, d_rt, is_leaf=lambda x: x is None)
 
         def of_params(dyn):
-            return _evaluate(eqx.combine(dyn, rt_static), t, q, qd, ramp, partials=False)
+            return evaluate_mesh(eqx.combine(dyn, rt_static), t, q, qd, ramp, partials=False)
 
         dg = dg + jax.jvp(of_params, (rt_dyn,), (d_dyn,))[1]
     return g, dg
