@@ -74,3 +74,54 @@ def test_gradient_matches_full_rebuild(setup, j):
         assert err <= tol, (WRT[j], m, J[i, j], FD[i, j], err)
     # every checked derivative is a real effect (not a zero matched by a zero)
     assert np.all(np.abs(FD[:, j]) > 0)
+
+
+# --------------------------------------------------------------- rolling-element bearings
+
+#: rigid ground keeps the rolling-bearing check inside the slow tier's budget (the casing
+#: superelement with four contact models is what made the 40 mm-casing variant take minutes);
+#: the casing acceleration, zero on rigid ground, is covered by the linear test above
+ROLLING_SETTINGS = {"duration": 1 / 575.0, "transient": 0.001, "sample_rate": 25600.0,
+                    "stepsize_controller": dfx.ConstantStepSize()}
+ROLLING_MEANS = ("bearing1_radial_mean", "bearing2_radial_mean", "bearing3_radial_mean",
+                 "bearing4_radial_mean", "center_distance_offset_mean")
+ROLLING_FLUCT = ("dte_rms", "dte_std")
+ROLLING_WRT = ("driven.segment1.d_outer", "driving.segment2.d_inner", "driven.segment2.length",
+               "bearing2.z")
+
+
+@pytest.fixture(scope="module")
+def rolling_setup():
+    from jaxgear.sensitivity import _probe  # the forward program sensitivities compiled
+
+    case = dataclasses.replace(jg.cases.agb_rolling(), casing=jg.RigidCasing())
+    model = jg.build(case)
+    man = jg.LevelFlight(10 * jg.G0)
+    metrics = ROLLING_MEANS + ROLLING_FLUCT
+    sens = jg.sensitivities(model, man, metrics=metrics, wrt=ROLLING_WRT, mode="forward",
+                            **ROLLING_SETTINGS)
+    fd = []
+    for name in ROLLING_WRT:
+        key = geo.geometry_keys(model, name)
+        p0 = geo.nominal_value(model, key)
+        h = 5e-5 if key[1] == "z" else 1e-3 * p0
+        rebuilt = [dataclasses.replace(geo.fresh_build(model, {key: p0 + s * h}), case=model.case)
+                   for s in (1, -1)]
+        fp, fm = (np.asarray(_probe(m, man, metrics, ROLLING_SETTINGS)[0]) for m in rebuilt)
+        fd.append((fp - fm) / (2 * h))
+    return metrics, np.asarray(sens.jacobian), np.stack(fd, axis=1)
+
+
+@pytest.mark.parametrize("j", range(len(ROLLING_WRT)), ids=ROLLING_WRT)
+def test_rolling_bearing_gradient_matches_full_rebuild(rolling_setup, j):
+    """The same check on the rolling-element bearings of `agb_rolling` (four Hertz contact
+    models, 6208 / NU208 / NU210 / 6210) on rigid ground, +10 g, forward mode, a
+    constant-step window of 1 ms + 1/575 s: a diameter, a bore, a segment length and a
+    bearing position against a central difference of fresh NumPy builds; 1e-3 for the
+    bearing mean loads and Δa, 1e-2 for DTE RMS and std."""
+    metrics, J, FD = rolling_setup
+    for i, m in enumerate(metrics):
+        tol = 1e-3 if m in ROLLING_MEANS else 1e-2
+        err = abs(J[i, j] - FD[i, j]) / abs(FD[i, j])
+        assert err <= tol, (ROLLING_WRT[j], m, J[i, j], FD[i, j], err)
+    assert np.all(np.abs(FD[:, j]) > 0)
