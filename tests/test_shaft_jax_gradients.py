@@ -78,9 +78,9 @@ def test_gradient_matches_full_rebuild(setup, j):
 
 # --------------------------------------------------------------- rolling-element bearings
 
-#: rigid ground keeps the rolling-bearing check inside the slow tier's budget (the casing
-#: superelement with four contact models is what made the 40 mm-casing variant take minutes);
-#: the casing acceleration, zero on rigid ground, is covered by the linear test above
+#: rigid ground and two rolling bearings keep the check's compilation small (with all four
+#: bearings rolling the fixture took 1122 s at load average ~10 on the 2 shared cores); the
+#: casing acceleration, zero on rigid ground, is covered by the linear test above
 ROLLING_SETTINGS = {"duration": 1 / 575.0, "transient": 0.001, "sample_rate": 25600.0,
                     "stepsize_controller": dfx.ConstantStepSize()}
 ROLLING_MEANS = ("bearing1_radial_mean", "bearing2_radial_mean", "bearing3_radial_mean",
@@ -94,7 +94,11 @@ ROLLING_WRT = ("driven.segment1.d_outer", "driving.segment2.d_inner", "driven.se
 def rolling_setup():
     from jaxgear.sensitivity import _probe  # the forward program sensitivities compiled
 
-    case = dataclasses.replace(jg.cases.agb_rolling(), casing=jg.RigidCasing())
+    rolling, linear = jg.cases.agb_rolling(), jg.cases.agb_linear()
+    # bearing 2 (NU208 roller, the one moved) and bearing 4 (6210 ball) rolling, one on each
+    # shaft; bearings 1 and 3 linear (fewer contact models to compile)
+    bearings = (linear.bearings[0], rolling.bearings[1], linear.bearings[2], rolling.bearings[3])
+    case = dataclasses.replace(rolling, casing=jg.RigidCasing(), bearings=bearings)
     model = jg.build(case)
     man = jg.LevelFlight(10 * jg.G0)
     metrics = ROLLING_MEANS + ROLLING_FLUCT
@@ -109,16 +113,21 @@ def rolling_setup():
                    for s in (1, -1)]
         fp, fm = (np.asarray(_probe(m, man, metrics, ROLLING_SETTINGS)[0]) for m in rebuilt)
         fd.append((fp - fm) / (2 * h))
-    return metrics, np.asarray(sens.jacobian), np.stack(fd, axis=1)
+    J, FD = np.asarray(sens.jacobian), np.stack(fd, axis=1)
+    err = np.abs(J - FD) / np.abs(FD)
+    for i, m in enumerate(metrics):  # the measured table (pytest -s)
+        print(f"{m:32s}", " ".join(f"{e:9.2e}" for e in err[i]))
+    return metrics, J, FD
 
 
 @pytest.mark.parametrize("j", range(len(ROLLING_WRT)), ids=ROLLING_WRT)
 def test_rolling_bearing_gradient_matches_full_rebuild(rolling_setup, j):
-    """The same check on the rolling-element bearings of `agb_rolling` (four Hertz contact
-    models, 6208 / NU208 / NU210 / 6210) on rigid ground, +10 g, forward mode, a
-    constant-step window of 1 ms + 1/575 s: a diameter, a bore, a segment length and a
-    bearing position against a central difference of fresh NumPy builds; 1e-3 for the
-    bearing mean loads and Δa, 1e-2 for DTE RMS and std."""
+    """The same check with rolling-element bearings (`agb_rolling`'s NU208 roller bearing at
+    bearing 2 and 6210 ball bearing at bearing 4, Hertz contact per element; bearings 1 and 3
+    linear) on rigid ground, +10 g, forward mode, a constant-step window of 1 ms + 1/575 s:
+    a diameter, a bore, a segment length and the rolling bearing's position against a
+    central difference of fresh NumPy builds; 1e-3 for the bearing mean loads and Δa, 1e-2
+    for DTE RMS and std."""
     metrics, J, FD = rolling_setup
     for i, m in enumerate(metrics):
         tol = 1e-3 if m in ROLLING_MEANS else 1e-2
