@@ -21,9 +21,13 @@ with the nominal casing superelement (the model the optimiser used: must match i
 values to round-off) and a fully fresh `jaxgear.build` of the optimised case (the casing
 re-meshed with the bores at the moved bearing positions).
 
-Run: `python experiments/shaft_design.py [--steps 8] [--case agb_linear|agb_rolling]
-[--out experiments/out/shaft_design]`.
-Writes `summary.json`, `history.csv` and `shaft_design.png` (profiles and objective history).
+Run: `python experiments/shaft_design.py [--steps 8] [--case agb_linear|agb_rolling|agb]
+[--out experiments/out/shaft_design] [--time-budget SECONDS --chunk 2]` (the life constraint is
+added when every bearing of the case is a rolling bearing). With a time budget the
+optimisation runs in chunks of `--chunk` L-BFGS steps (each a fresh `jaxgear.optimize` from the
+last iterate: the L-BFGS memory restarts; the first chunk is one step) and no chunk is begun
+that would end after the budget. Writes `optimum.json` (the optimiser's result, first),
+`summary.json`, `history.csv` and `shaft_design.png` (profiles and objective history).
 """
 
 from __future__ import annotations
