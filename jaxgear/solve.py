@@ -228,20 +228,7 @@ def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps
         K_start = K_start.at[np.ix_(md, md)].add(el.linearised_stiffness(jnp.zeros(())))
         F_start = F_start.at[md].add(el.preload_vector())
     q = jnp.linalg.solve(K_start, F0 + F_start)
-    # Ten Newton steps with the element Jacobians (quadratic convergence: at round-off after
-    # a few), kept as the starting point so that the results recorded with them reproduce
-    # bit for bit; then optimistix's Newton root find from there checks convergence and
-    # gives the derivative by the implicit function theorem.
-    idx_e = [np.asarray(e.dofs) for e in elements]
-
-    def step(q, _):
-        J = K
-        for e, i in zip(elements, idx_e):
-            J = J.at[np.ix_(i, i)].add(-jax.jacfwd(e.static_force)(q[i]))
-        return q - jnp.linalg.solve(J, residual(q, (K, F0))), None
-
-    q, _ = jax.lax.scan(step, jax.lax.stop_gradient(q), None, length=10)
-    q_newton = jax.lax.stop_gradient(q)
+    q_start = jax.lax.stop_gradient(q)
     # scaled units for one rtol/atol pair: q / 2^-20 m, residual / a power of two near the
     # load scale (both exact)
     f_ref = jax.lax.stop_gradient(
@@ -259,16 +246,13 @@ def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps
     sol = optx.root_find(
         scaled,
         optx.Newton(rtol=max(rtol, floor), atol=max(atol, floor), linear_solver=ShardableLU()),
-        q_newton / _S,
+        q_start / _S,
         args=(K, F0),
         max_steps=max_steps,
         adjoint=optx.ImplicitAdjoint(linear_solver=ShardableLU()),
         throw=False,
     )
-    q_root = sol.value * _S
-    # the value of the ten steps (q_root agrees with it to round-off), the derivative of the
-    # root find: q_root − q_root is exactly 0 in the primal
-    q = q_newton + (q_root - jax.lax.stop_gradient(q_root))
+    q = sol.value * _S
     ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(q))
     result = RESULTS.where(ok, RESULTS.successful, RESULTS.static_equilibrium_failed)
     return q, result
