@@ -287,9 +287,8 @@ def static_equilibrium(
 
     Solves $K q - F_{torque} - F_{base}(t, q) - F_{nl,mean}(q) = 0$ with the phase-averaged
     mesh stiffness at the instantaneous centre distance and the smoothed dead zone (no TE,
-    no damping) and every nonlinear bearing's force: ten Newton steps from the linear
-    solution with the mesh in contact (the start), then `optimistix.root_find` with Newton's
-    method from there. Converged when successive iterates agree to `rtol`/`atol` in units of
+    no damping) and every nonlinear bearing's force: `optimistix.root_find` with Newton's
+    method from the linear solution with the mesh in contact. Converged when successive iterates agree to `rtol`/`atol` in units of
     2⁻²⁰ m (≈ 1 µm) and the residual is below `atol` of the load scale; differentiated by the
     implicit function theorem (`optimistix.ImplicitAdjoint`), so gradients do not depend on
     the iterations. (`simulate` starts from this same solve.)
