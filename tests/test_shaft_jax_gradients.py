@@ -86,8 +86,9 @@ ROLLING_SETTINGS = {"duration": 1 / 575.0, "transient": 0.001, "sample_rate": 25
 ROLLING_MEANS = ("bearing1_radial_mean", "bearing2_radial_mean", "bearing3_radial_mean",
                  "bearing4_radial_mean", "center_distance_offset_mean")
 ROLLING_FLUCT = ("dte_rms", "dte_std")
-ROLLING_WRT = ("driven.segment1.d_outer", "driving.segment2.d_inner", "driven.segment2.length",
-               "bearing2.z")
+#: a diameter and the rolling bearing's position (the bore and the segment length are checked
+#: by the linear test above; each parameter here costs two fresh builds and a tangent)
+ROLLING_WRT = ("driven.segment1.d_outer", "bearing2.z")
 
 
 @pytest.fixture(scope="module")

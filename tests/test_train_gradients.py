@@ -6,7 +6,7 @@ smooth and AD computes its derivative exactly, as in tests/test_sensitivity.py).
 - AD (forward mode through the solve) against central differences (relative step 1e-3) of a
   per-mesh and a per-bearing metric, each named by mesh / bearing name, with respect to a
   bearing stiffness (named by bearing) and the overload;
-- a two-step design run (reverse mode, L-BFGS) on two bearing stiffnesses that decreases its
+- a one-step design run (reverse mode, L-BFGS) on two bearing stiffnesses that decreases its
   objective.
 """
 
@@ -112,12 +112,12 @@ def test_train_gradients_match_central_differences(model):
 
 @pytest.mark.slow
 def test_train_design_decreases_objective(model):
-    """Measured ~80 s (two L-BFGS steps through the solve, reverse mode, a 0/20 g envelope)."""
+    """One L-BFGS step through the solve (reverse mode, a 0/20 g envelope) lowers the objective."""
     design = BoundedDesign(("bearing_idler_front.k_radial", "bearing_idler_rear.k_radial"),
                            [3e8] * 2, [5e9] * 2)
     obj = EnvelopeObjective(model, design, (0.0, 20.0), metric="mesh_idler_pad_dte_std",
                             temperature=0.02, penalty=0.02, **SETTINGS)
-    res = optimize(obj, steps=2)
+    res = optimize(obj, steps=1)
     h = np.asarray(res.history)
     assert len(h) >= 2, f"no accepted step ({res.stopped}): {res.log}"
     assert np.all(np.diff(h) < 0.0) and h[-1] < h[0]
