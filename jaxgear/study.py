@@ -461,6 +461,18 @@ def study(
         raise ValueError(f"study: spectra {bad} unknown; expected some of {list(sp_avail)}")
     if "overload" in parameters:
         raise ValueError("study: parameters['overload'] - the overload is given by overloads_g")
+    if not is_fn:  # solver settings: names simulate takes, checked before the store exists
+        import inspect
+
+        from .solve import simulate
+
+        allowed = [k for k, p in inspect.signature(simulate).parameters.items()
+                   if p.kind is p.KEYWORD_ONLY and k not in ("throw", "progress",
+                                                              "initial_state")]
+        bad = sorted(set(settings) - set(allowed))
+        if bad:
+            raise ValueError(f"study: unknown solver setting(s) {bad}; expected some of "
+                             f"{allowed}")
     man0 = LevelFlight(float(og[0]) * G0)
     setters = _setters(model, man0, list(parameters), where)
     if jax.process_count() > 1:

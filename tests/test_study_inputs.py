@@ -120,3 +120,13 @@ def test_non_finite_metric_is_a_failed_case_not_a_stop(tmp_path):
     assert (abs(k[bad] - 1.5) < 0.1).all() and jnp.isnan(res.metrics["y"][bad]).all()
     assert [w["case"] for w in res.worst("y", count=30, maneuver=0)] == sorted(
         (i for i in range(30) if not bad[i]), key=lambda i: -k[i])
+
+
+def test_unknown_solver_setting_is_refused_before_writing(tmp_path, agb_coarse):
+    store = tmp_path / "s.nc"
+    with pytest.raises(ValueError, match=r"study: unknown solver setting\(s\) \['durations'\]; "
+                                         r"expected some of \['duration', 'transient'") as e:
+        study(agb_coarse[1], {"bearing1.k_radial": Uniform(4e8, 6e8)}, n=2, store=store,
+              durations=0.01)
+    assert "\n" not in str(e.value)
+    assert not store.exists()

@@ -332,8 +332,9 @@ def test_sharded_gearbox_sweep_equals_unsharded(tmp_path):
     z = np.load(tmp_path / "sw.npz")
     for k in jg.SUMMARY_NAMES:
         scale = np.max(np.abs(z[f"a_{k}"])) + 1e-300
-        # same groups on 1 or 2 devices: equal to rounding (separately compiled programs: the
-        # 512-case benchmark measured 3.7e-11 of a metric's largest value)
+        # same groups on 1 or 2 devices: equal to rounding amplified by the adaptive steps
+        # (separately compiled programs: 5.3e-10 here and 5.0e-9 in the 512-case benchmark of
+        # benchmarks/README.md, of a metric's largest value)
         np.testing.assert_allclose(z[f"b_{k}"], z[f"a_{k}"], rtol=0, atol=1e-9 * scale, err_msg=k)
         # fixed step: independent of the grouping, so sharded == one batch to the accumulated
         # round-off of differently batched products (1e-7, as for the sweep test above)
