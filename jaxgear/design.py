@@ -293,7 +293,7 @@ MAX_HALVINGS = 6
 
 
 def optimize(
-    objective,
+    objective: eqx.Module,
     z0: Float[ArrayLike, " P"] | None = None,
     *,
     steps: int = 10,

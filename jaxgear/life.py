@@ -25,14 +25,20 @@ r"""Bearing life as a differentiable metric (docs/bearings.md#life).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .gearbox import model_bearings
+from .gearbox import Gearbox, model_bearings
+from .maneuver import AbstractManeuver
 from .rolling import RollingBearing
+
+if TYPE_CHECKING:
+    from .solve import Response
 
 __all__ = [
     "ISO281_DEEP_GROOVE",
@@ -164,7 +170,7 @@ def _bearing_metrics(b: RollingBearing, F, x, ts) -> dict[str, Array]:
             "contact_stress_max": jnp.max(stress)}
 
 
-def life_metrics(model, res) -> dict[str, Float[Array, ""]]:
+def life_metrics(model: Gearbox, res: Response) -> dict[str, Float[Array, ""]]:
     """Life metrics of every rolling bearing of `model` from a response `res`.
 
     `bearing{i}_L10h` (ISO 281, mean equivalent load over the window, h),
@@ -186,7 +192,7 @@ def life_metrics(model, res) -> dict[str, Float[Array, ""]]:
     return out
 
 
-def static_life(model, maneuver) -> dict[str, Float[Array, ""]]:
+def static_life(model: Gearbox, maneuver: AbstractManeuver) -> dict[str, Float[Array, ""]]:
     """:func:`life_metrics` at the static equilibrium under `maneuver` (no dynamics).
 
     The loads are the static bearing loads, the element loads those at the cage position of
@@ -208,8 +214,9 @@ def static_life(model, maneuver) -> dict[str, Float[Array, ""]]:
     return out
 
 
-def mission_life(model, segments, *, dynamic: bool = False, **settings
-                 ) -> dict[str, Float[Array, ""]]:
+def mission_life(model: Gearbox,
+                 segments: Sequence[tuple[str, AbstractManeuver, float]], *,
+                 dynamic: bool = False, **settings) -> dict[str, Float[Array, ""]]:
     """Life over a mission profile by Palmgren–Miner, h, per rolling bearing.
 
     **Arguments:**

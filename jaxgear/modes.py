@@ -31,7 +31,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import equinox as eqx
 import jax
@@ -42,6 +42,9 @@ import scipy.linalg
 from .gearbox import Gearbox, nonlinear_elements
 from .maneuver import AbstractManeuver, LevelFlight
 from .units import RPM
+
+if TYPE_CHECKING:
+    import matplotlib.figure
 
 __all__ = [
     "Campbell",
@@ -430,7 +433,7 @@ def campbell(
     max_frequency: float | None = None,
     mesh_harmonics: int = 2,
     data: Campbell | None = None,
-):
+) -> matplotlib.figure.Figure:
     """A Campbell diagram (matplotlib `Figure`): natural frequencies against input speed, the
     shaft-order and mesh-order lines, and their crossings marked (docs/modes.md#campbell-diagram).
 

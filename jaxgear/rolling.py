@@ -49,7 +49,8 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .bearing import AbstractBearing
-from .gearbox import AbstractNonlinearElement
+from .gearbox import AbstractNonlinearElement, Gearbox
+from .maneuver import AbstractManeuver
 
 __all__ = [
     "RollingBearing",
@@ -587,7 +588,8 @@ def reference_linearisation(b: RollingBearing, load: float) -> tuple[np.ndarray,
     return 0.5 * (K + K.T), 0.5 * (C + C.T)
 
 
-def loaded_model(model, maneuver, *, n_modes: int | None = None):
+def loaded_model(model: Gearbox, maneuver: AbstractManeuver, *,
+                 n_modes: int | None = None) -> Gearbox:
     """`model` linearised at its loaded static state under `maneuver` (the per-maneuver basis).
 
     Every rolling bearing's folded linearisation (`K_fold`, `C_fold`) becomes its tangent at

@@ -42,6 +42,7 @@ import re
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax
@@ -61,6 +62,9 @@ from .sampling import (
 )
 from .sweep import device_mesh, gearbox_group_size, sharded_map
 from .units import G0
+
+if TYPE_CHECKING:
+    from .gearbox import Gearbox
 
 __all__ = [
     "SPECTRA",
@@ -382,7 +386,7 @@ def _dist_spec(d: Distribution) -> dict:
 
 
 def study(
-    model,
+    model: Gearbox | FunctionModel,
     parameters: Mapping[str, Distribution],
     *,
     n: int,
