@@ -307,6 +307,11 @@ def modes(
 
     **Returns:** :class:`Modes` (`.to_xarray()` for a labelled dataset).
     """
+    if len(model.meshes) != 1 or model.n_shafts != 2:
+        raise NotImplementedError(
+            f"modes: a gear train ({model.n_shafts} shafts, {len(model.meshes)} meshes) is not "
+            "supported yet: the energy split and the whirl labels assume two shafts and one mesh "
+            "(docs/modes.md)")
     if speed is not None:
         speed = float(speed)
         if not (math.isfinite(speed) and speed > 0.0):
