@@ -28,7 +28,7 @@ SWEEP_DESCRIPTION = ("Solve the periodic steady state at each speed by shooting,
                      "(with a units row), speed_sweep.nc and speed_sweep.png "
                      "(docs/steady-state.md).")
 
-from ._cli_base import CLIError
+from ._cli_base import CLIError, expand_range
 
 _MAX_SPEEDS = 2001
 
@@ -41,21 +41,9 @@ def parse_speeds(text: str, option: str = "--rpm") -> list[float]:
     """
     text = text.strip()
     try:
-        if ":" in text:
-            parts = text.split(":")
-            if len(parts) != 3:
-                raise ValueError
-            a, b, step = (float(p) for p in parts)
-            if not all(math.isfinite(v) for v in (a, b, step)) or step == 0:
-                raise ValueError
-            if (b - a) / step < -1e-9:
-                raise CLIError(f"{option} {text!r}: the step {step:g} does not lead from {a:g} to "
-                               f"{b:g} r/min")
-            n = math.floor((b - a) / step + 1e-9) + 1
-            if n > _MAX_SPEEDS:
-                raise CLIError(f"{option} {text!r}: {n} speeds (at most {_MAX_SPEEDS})")
-            vals = [a + i * step for i in range(n)]
-        else:
+        vals = expand_range(text, option, unit="r/min", step_unit="", count="speeds",
+                            max_n=_MAX_SPEEDS)
+        if vals is None:
             vals = [float(p) for p in text.split(",") if p.strip()]
     except ValueError:
         raise CLIError(f"{option} {text!r}: expected start:stop:step in r/min (e.g. "

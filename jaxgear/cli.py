@@ -36,7 +36,7 @@ import warnings
 from collections.abc import Callable
 
 from . import _cli_mission, _cli_modes, _cli_study
-from ._cli_base import EXIT_INPUT, EXIT_SOLVER, CLIError
+from ._cli_base import EXIT_INPUT, EXIT_SOLVER, CLIError, expand_range
 
 __all__ = [
     "EXIT_INPUT",
@@ -57,20 +57,10 @@ _MAX_CASES = 1001
 def parse_overloads(text: str) -> list[float]:
     """`start:stop:step` (g, stop inclusive) or a comma-separated list of overloads in g."""
     try:
-        if ":" in text:
-            parts = text.split(":")
-            if len(parts) != 3:
-                raise ValueError
-            start, stop, step = (float(p) for p in parts)
-            if not all(math.isfinite(v) for v in (start, stop, step)) or step == 0:
-                raise ValueError
-            if (stop - start) / step < -1e-9:
-                raise CLIError(f"--overloads {text!r}: the step {step:g} g does not lead from "
-                               f"{start:g} to {stop:g} g")
-            n = math.floor((stop - start) / step + 1e-9) + 1
-            if n > _MAX_CASES:
-                raise CLIError(f"--overloads {text!r}: {n} cases (at most {_MAX_CASES})")
-            return [start + i * step for i in range(n)]
+        vals = expand_range(text, "--overloads", unit="g", step_unit=" g", count="cases",
+                            max_n=_MAX_CASES)
+        if vals is not None:
+            return vals
         vals = [float(p) for p in text.split(",") if p.strip()]
         if not vals or not all(math.isfinite(v) for v in vals):
             raise ValueError
