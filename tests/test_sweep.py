@@ -333,9 +333,11 @@ def test_sharded_gearbox_sweep_equals_unsharded(tmp_path):
     for k in jg.SUMMARY_NAMES:
         scale = np.max(np.abs(z[f"a_{k}"])) + 1e-300
         # same groups on 1 or 2 devices: equal to rounding amplified by the adaptive steps
-        # (separately compiled programs: 5.3e-10 here and 5.0e-9 in the 512-case benchmark of
-        # benchmarks/README.md, of a metric's largest value)
-        np.testing.assert_allclose(z[f"b_{k}"], z[f"a_{k}"], rtol=0, atol=1e-9 * scale, err_msg=k)
+        # (two separately compiled programs round differently and a step-size decision can
+        # move: measured 5.3e-10 and 1.2e-9 here, 5.0e-9 in the 512-case benchmark of
+        # benchmarks/README.md, of a metric's largest value; the fixed-step check below has
+        # no step decisions)
+        np.testing.assert_allclose(z[f"b_{k}"], z[f"a_{k}"], rtol=0, atol=1e-8 * scale, err_msg=k)
         # fixed step: independent of the grouping, so sharded == one batch to the accumulated
         # round-off of differently batched products (1e-7, as for the sweep test above)
         scale = np.max(np.abs(z[f"d_{k}"])) + 1e-300

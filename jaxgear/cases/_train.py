@@ -18,7 +18,7 @@ import math
 
 from ..case import Node, RigidCasing, Shaft
 from ..train import Gear, Output, Train, TrainMesh, TrainShaft
-from ._agb import MM, STEEL, agb, annulus_disk
+from ._agb import MM, STEEL, agb_linear, annulus_disk
 
 __all__ = ["accessory_train"]
 
@@ -31,7 +31,7 @@ def _train_shaft(s: Shaft, name: str, gear: str, **kw) -> TrainShaft:
 
 def accessory_train() -> Train:
     """Input (the AGB pinion shaft, 23 teeth) → idler (41 teeth) → output pad (57 teeth)."""
-    case = agb()
+    case = agb_linear()
     gp = case.gear_pair
     cos_b = math.cos(gp.helix_angle)
     # Idler: 41 teeth, between the 23-tooth input and the 57-tooth pad, so that the centre
