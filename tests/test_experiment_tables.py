@@ -3,9 +3,10 @@ shown: the overload-sweep table (experiments/overload_sweep.py, full model and d
 the centrifuge rig's line table (experiments/centrifuge_validation.py).
 
 Each study is run with its defaults (figures off) and every cell of the README table is
-compared with the study's value rounded to the decimal places the cell shows. (The rig's
-lines show only the digits the time integration determines; experiments/README.md states the
-accuracy, measured against a run at a 100 times tighter tolerance.) Slow: both full studies, about a minute on a quiet 2-core machine.
+compared with the study's value rounded to the decimal places the cell shows. The rig's
+lines are compared within half a unit of the last digit plus the accuracy experiments/README.md
+states for each (measured against a run at a 100 times tighter tolerance): its adaptive step
+sequence follows the last bits of the assembled operators, which differ between machines. Slow: both full studies, about a minute on a quiet 2-core machine.
 """
 
 import decimal
@@ -47,14 +48,28 @@ def _shown(cell: str, value: float) -> bool:
     return got == d  # -0.0 == 0.0 for the force balance
 
 
-def _check(rows, values) -> list[str]:
+def _within(cell: str, value: float, rel: float) -> bool:
+    """Whether `value` is within half a unit of the last digit `cell` shows plus `rel` of itself
+    (a table whose stated accuracy is coarser than the rounding of its digits)."""
+    d = decimal.Decimal(cell.replace("+", ""))
+    half = 0.5 * 10.0 ** d.as_tuple().exponent
+    return abs(float(value) - float(d)) <= half + rel * abs(float(value))
+
+
+def _check(rows, values, accuracy=None) -> list[str]:
+    """The cells that do not show their value: rounded to the digits shown, or, where
+    `accuracy(row)` gives a relative accuracy, within half a unit plus that accuracy."""
     bad = []
     for row in rows:
+        rel = accuracy(row) if accuracy is not None else None
         for j, cell in enumerate(row):
             if j == 0 or cell == "":  # the row label, an empty cell
                 continue
             v = values(row, j)
-            if v is not None and not _shown(cell, v):
+            if v is None:
+                continue
+            ok = _shown(cell, v) if rel is None or j == 1 else _within(cell, v, rel)
+            if not ok:
                 bad.append(f"row {row[0]!r}, column {j}: shows {cell}, computed {v!r}")
     return bad
 
@@ -103,6 +118,15 @@ def test_rig_line_table_digits(tmp_path):
         f, a = lines[row[0]]
         return float(f) if j == 1 else 1e3 * float(a[j - 2])
 
-    assert _check(rows, value) == []
+    # the accuracy experiments/README.md states for each line (the case tolerance against a run
+    # at a 100 times tighter one): the adaptive step sequence depends on the last bits of the
+    # assembled operators, so on another machine (or after a change of rounding) a line moves
+    # by up to that much and its last digit may change
+    acc = {"fm": 0.05, "2fm": 3e-3, "4fm": 1e-2, "9fm": 3e-3, "11fm": 3e-3}
+
+    def accuracy(row):
+        return 1e-4 if row[0].startswith("RMS") else acc.get(row[0], 7e-4)
+
+    assert _check(rows, value, accuracy) == []
     for row in rows:  # the table's lines are the ten largest (and labelled as computed)
         assert re.fullmatch(r"(\d*fm|RMS a_x \(mm/s²\))", row[0]), row[0]
