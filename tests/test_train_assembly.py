@@ -22,20 +22,30 @@ def _rel(a, b):
     return float(np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1e-300))
 
 
-def _same_model(m0, m1):
-    assert m1.n_dof == m0.n_dof and m1.n_modes == m0.n_modes and m1.n_shafts == 2
+def _model_mismatches(m0, m1) -> list[str]:
+    """What differs between the two-shaft model `m0` and the one-mesh train model `m1` (empty:
+    the same model to the stated tolerances)."""
+    bad = []
+    if not (m1.n_dof == m0.n_dof and m1.n_modes == m0.n_modes and m1.n_shafts == 2):
+        bad.append(f"sizes: {(m1.n_dof, m1.n_modes, m1.n_shafts)} vs {(m0.n_dof, m0.n_modes, 2)}")
     for f in ("mass_matrix", "stiffness_matrix", "damping_matrix", "torque_vector",
               "body_load_matrix"):
-        assert _rel(getattr(m0, f)(), getattr(m1, f)()) <= 1e-9, f
-    assert _rel(m0.spin, m1.spin) <= 1e-12
-    assert _rel(m0.basis_omega, m1.basis_omega) <= 1e-9
+        if not _rel(getattr(m0, f)(), getattr(m1, f)()) <= 1e-9:
+            bad.append(f)
+    if not _rel(m0.spin, m1.spin) <= 1e-12:
+        bad.append("spin")
+    if not _rel(m0.basis_omega, m1.basis_omega) <= 1e-9:
+        bad.append("basis_omega")
     # modes up to sign (the same eigen-solve of the same matrices)
-    P0, P1 = np.asarray(m0.basis), np.asarray(m1.basis)
-    assert _rel(np.abs(P0), np.abs(P1)) <= 1e-9
-    assert (m1.mesh_dofs, m1.input_dof, m1.output_dof) == (m0.mesh_dofs, m0.input_dof,
-                                                          m0.output_dof)
-    assert float(m1.load_damping) == pytest.approx(float(m0.load_damping), rel=1e-12)
-    assert m1.f_mesh == m0.f_mesh
+    if not _rel(np.abs(np.asarray(m0.basis)), np.abs(np.asarray(m1.basis))) <= 1e-9:
+        bad.append("basis")
+    if (m1.mesh_dofs, m1.input_dof, m1.output_dof) != (m0.mesh_dofs, m0.input_dof, m0.output_dof):
+        bad.append("dofs")
+    if float(m1.load_damping) != pytest.approx(float(m0.load_damping), rel=1e-12):
+        bad.append("load_damping")
+    if m1.f_mesh != m0.f_mesh:
+        bad.append("f_mesh")
+    return bad
 
 
 # the AGB variant is slow (measured 16 s in a fresh process: the first build compiles)
@@ -43,7 +53,7 @@ def _same_model(m0, m1):
                                   "centrifuge_rig_linear"])
 def test_one_mesh_train_is_the_two_shaft_model(name):
     case = _rigid(getattr(jg.cases, name)(), stiffness_model="iso6336")
-    _same_model(jg.build(case), build_train(Train.from_case(case)))
+    assert _model_mismatches(jg.build(case), build_train(Train.from_case(case))) == []
 
 
 @pytest.mark.slow
@@ -51,7 +61,7 @@ def test_one_mesh_train_statics_and_response_equal_the_two_shaft_model():
     """The AGB (sliced stiffness, TE, runout) on rigid ground at +10 g. Measured 68 s."""
     case = _rigid(jg.cases.agb_linear())
     m0, m1 = jg.build(case), build_train(Train.from_case(case))
-    _same_model(m0, m1)
+    assert _model_mismatches(m0, m1) == []
     man = jg.LevelFlight(accel=10 * jg.G0)
     assert _rel(jg.static_equilibrium(m0, man), jg.static_equilibrium(m1, man)) <= 1e-9
     kw = {"duration": 2 / m0.f_mesh, "transient": 1e-3}
@@ -75,6 +85,6 @@ def test_one_mesh_train_with_the_coarse_box_casing(agb_coarse):
     case, m0 = agb_coarse
     m1 = build_train(Train.from_case(case))
     assert m1.measurement_dofs == m0.measurement_dofs
-    _same_model(m0, m1)
+    assert _model_mismatches(m0, m1) == []
     man = jg.LevelFlight(accel=20 * jg.G0)
     assert _rel(jg.static_equilibrium(m0, man), jg.static_equilibrium(m1, man)) <= 1e-9
