@@ -12,7 +12,7 @@ import scipy.linalg
 from ._fields import CaseError
 from .gearbox import Gearbox
 
-__all__ = ["mesh_flexibility_captured", "ritz_basis"]
+__all__ = ["mesh_flexibility_captured", "ritz_basis", "ritz_selection"]
 
 
 def _linear_system(model: Gearbox):
@@ -46,6 +46,21 @@ def ritz_basis(
     rig's mesh mode is near 9 kHz). Then adds one static mesh correction vector per mesh (see
     the code). Returns `(Φ, ω)`, Φ of shape (n, m), mass-normalised, ω ascending.
     """
+    Phi, w, _, _ = _ritz(model, cutoff_hz, mesh_energy, max_factor)
+    return Phi, w
+
+
+def ritz_selection(
+    model: Gearbox, cutoff_hz: float, *, mesh_energy: float = 0.02, max_factor: float = 4.0
+) -> tuple[tuple[int, ...], tuple[bool, ...]]:
+    """Which modes :func:`ritz_basis` keeps (indices in ascending frequency) and, per mesh,
+    whether it added that mesh's static correction vector: the selection that a differentiable
+    rebuild of the basis (`jaxgear.geometry.ritz_basis_jax`) holds fixed."""
+    _, _, keep, corr = _ritz(model, cutoff_hz, mesh_energy, max_factor)
+    return tuple(int(i) for i in np.flatnonzero(keep)), tuple(corr)
+
+
+def _ritz(model: Gearbox, cutoff_hz: float, mesh_energy: float, max_factor: float):
     K, M = _linear_system(model)
     lam, vec = scipy.linalg.eigh(K, M)
     if lam[0] <= 0:
@@ -65,18 +80,21 @@ def ritz_basis(
     # full quasi-static compliance of every mesh (Vᵀ K⁻¹ V) whatever the cut-off. Each adds
     # one Ritz vector near its residual mesh frequency.
     B = Phi
+    corr = []
     for Vf in _mesh_vectors(model, K.shape[0]):
         psi = np.linalg.solve(K, Vf)
         psi = psi - B @ (B.T @ (M @ psi))
         nrm = np.sqrt(psi @ M @ psi)
-        if nrm > 1e-12 * np.sqrt((np.linalg.solve(K, Vf)) @ M @ np.linalg.solve(K, Vf)):
+        corr.append(bool(nrm > 1e-12 * np.sqrt((np.linalg.solve(K, Vf)) @ M
+                                               @ np.linalg.solve(K, Vf))))
+        if corr[-1]:
             B = np.concatenate([B, (psi / nrm)[:, None]], axis=1)
     if B.shape[1] > Phi.shape[1]:
         lam_r, X = scipy.linalg.eigh(B.T @ K @ B, B.T @ M @ B)
         Phi, w_keep = B @ X, np.sqrt(lam_r)
     else:
         w_keep = w[keep]
-    return Phi, w_keep
+    return Phi, w_keep, keep, corr
 
 
 def _mesh_energy_fraction(model: Gearbox, vec: np.ndarray, w: np.ndarray) -> np.ndarray:

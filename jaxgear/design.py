@@ -24,6 +24,7 @@ would not decrease $J$ is rejected and ends the run.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
@@ -54,6 +55,7 @@ __all__ = [
     "ShaftStress",
     "optimize",
     "section_utilisation",
+    "shaft_mesh_frequencies",
     "smooth_max",
 ]
 
@@ -477,15 +479,19 @@ class DesignPoint(eqx.Module):
     - `summary`: `{metric: (n,)}` summaries over the envelope (`jaxgear.SUMMARY_NAMES`, and
       the life metrics of rolling bearings, `jaxgear.life_metrics`).
     - `baseline`: the same at the baseline design (constants).
-    - `masses`, `baseline_masses`: material mass of the driving and driven shafts, kg, `(2,)`.
+    - `masses`, `baseline_masses`: material mass of every shaft (driving and driven; a gear
+      train's shafts in its order), kg, `(n_shafts,)`.
     - `bending`: per shaft, the bending-moment amplitude at every section (both ends of every
       beam element), N·m, `(n, ne, 2)`: the largest $|M|$ over the kept window (the shaft
       rotates, so the stationary bending moment is a fully reversed stress, docs/shaft-design.md).
     - `torque`: per shaft, the mean torque at every section, N·m, `(n, ne, 2)`.
     - `sections`: per shaft, `(d_outer, d_inner)` of every section, m, each `(ne, 2)`.
     - `f_bending`: per shaft, its first bending natural frequency on rigid radial supports at
-      its bearings, Hz, `(2,)`; `f_modes`: per shaft, all its bending frequencies on those
-      supports, ascending, Hz; `f_mesh`: the mesh frequency, Hz.
+      its bearings, Hz, `(n_shafts,)`; `f_modes`: per shaft, all its bending frequencies on
+      those supports, ascending, Hz; `f_mesh`: the (first) mesh frequency, Hz.
+    - `shaft_names`: the shafts' names (`("driving", "driven")` or a train's), the order of
+      every per-shaft field; `shaft_f_mesh`: per shaft, the highest mesh frequency of the
+      meshes its gears are in, Hz (`f_mesh` for both shafts of a gear pair).
     """
 
     model: eqx.Module
@@ -500,6 +506,61 @@ class DesignPoint(eqx.Module):
     f_bending: Float[Array, " 2"]
     f_modes: tuple
     f_mesh: float = eqx.field(static=True)
+    shaft_names: tuple[str, ...] = eqx.field(static=True, default=("driving", "driven"))
+    shaft_f_mesh: tuple[float, ...] = eqx.field(static=True, default=())
+
+    def shaft_mass(self, *shafts: str) -> Float[Array, ""]:
+        """Material mass of the named shafts together (all shafts without names), kg."""
+        if not shafts:
+            return jnp.sum(self.masses)
+        return sum((self.masses[_slot(self, n, "DesignPoint.shaft_mass")] for n in shafts),
+                   jnp.asarray(0.0))
+
+
+def _slot(point, shaft: str, where: str) -> int:
+    """Index of shaft `shaft` in the per-shaft fields of `point` (its `shaft_names`; a
+    two-shaft point without them: driving, driven)."""
+    names = tuple(getattr(point, "shaft_names", ()) or ("driving", "driven"))
+    if shaft not in names:
+        raise ValueError(f"{where}: shaft={shaft!r} is not a shaft of the model; the shafts are "
+                         f"{list(names)}")
+    return names.index(shaft)
+
+
+def _point_f_mesh(point, s: int) -> float:
+    fm = tuple(getattr(point, "shaft_f_mesh", ()) or ())
+    return fm[s] if fm else point.f_mesh
+
+
+def _check_shaft(model, shaft: str, where: str) -> int:
+    from .geometry import shaft_names
+
+    names = shaft_names(model)
+    if shaft not in names:
+        raise ValueError(f"{where}: shaft={shaft!r} is not a shaft of the model; the shafts are "
+                         f"{list(names)}")
+    return names.index(shaft)
+
+
+def _check_shaft_name(shaft, where: str) -> None:
+    if not (isinstance(shaft, str) and shaft):
+        raise ValueError(f"{where}: shaft={shaft!r} must be a shaft name ('driving', 'driven' "
+                         "or a gear train's shaft)")
+
+
+def shaft_mesh_frequencies(model) -> tuple[float, ...]:
+    """Per shaft (substructure order), the highest mesh frequency of the meshes its gears are
+    in, Hz: `(f_mesh, f_mesh)` for a gear pair."""
+    if not model.mesh_names:
+        return (float(model.f_mesh),) * 2
+    from .geometry import shaft_names
+
+    out = [0.0] * len(shaft_names(model))
+    for k, dofs in enumerate(model.meshes_dofs):
+        for d in (dofs[0], dofs[6]):
+            s = max(i for i, o in enumerate(model.offsets) if o <= d)
+            out[s] = max(out[s], float(model.mesh_frequencies[k]))
+    return tuple(out)
 
 
 class AbstractConstraint(eqx.Module):
@@ -521,6 +582,11 @@ class AbstractConstraint(eqx.Module):
         return type(self).__name__
 
 
+#: the summary names a gear train adds (per mesh, per bearing by name or beyond four bearings)
+_TRAIN_METRIC_RE = re.compile(r"mesh_.+_.+|bearing_.+_.+|bearing[1-9][0-9]*_.+")
+_LIFE_RE = re.compile(r"bearing[1-9][0-9]*_(L10h|L10r|contact_stress_max)")
+
+
 class MetricLimit(AbstractConstraint):
     """Worst case over the envelope of a summary metric at most `limit` (SI) or, with
     `limit=None`, at most `relative` × its baseline worst case: $g = \\max_k f_k / f_{lim} - 1$."""
@@ -530,9 +596,16 @@ class MetricLimit(AbstractConstraint):
     relative: float = eqx.field(static=True, default=1.0)
 
     def __check_init__(self):
-        if self.metric not in SUMMARY_NAMES:
+        if self.metric not in SUMMARY_NAMES and not _TRAIN_METRIC_RE.fullmatch(str(self.metric)):
             raise ValueError(f"MetricLimit: unknown metric {self.metric!r}; expected one of "
-                             "jaxgear.SUMMARY_NAMES")
+                             "jaxgear.SUMMARY_NAMES (or a gear train's per-mesh / per-bearing "
+                             "name)")
+
+    def check(self, model) -> None:
+        known = model_summary_names(model)
+        if self.metric not in known and not _LIFE_RE.fullmatch(self.metric):
+            raise ValueError(f"MetricLimit: unknown metric {self.metric!r} for this model; "
+                             "expected one of jaxgear.metrics.model_summary_names(model)")
 
     def __call__(self, point):
         f = point.summary[self.metric]
@@ -566,7 +639,8 @@ class ShaftStress(AbstractConstraint):
     """Endurance-limit check of a shaft at its critical section: $g = \\max U - 1$ over the
     sections and the envelope (:func:`section_utilisation`).
 
-    **Arguments:** `shaft` (`"driving"`/`"driven"`); `endurance_limit` $S_e$ and
+    **Arguments:** `shaft` (`"driving"`/`"driven"`, or a gear train's shaft name, checked
+    against the model by :class:`ShaftDesignObjective`); `endurance_limit` $S_e$ and
     `ultimate_strength` $S_{ut}$, Pa (the corrected endurance limit of the shaft material:
     surface, size and reliability factors applied, stress concentrations included in it);
     `safety` factor n.
@@ -578,15 +652,17 @@ class ShaftStress(AbstractConstraint):
     safety: float = eqx.field(static=True, default=1.5)
 
     def __check_init__(self):
-        if self.shaft not in ("driving", "driven"):
-            raise ValueError(f"ShaftStress: shaft={self.shaft!r} must be 'driving' or 'driven'")
+        _check_shaft_name(self.shaft, "ShaftStress")
         for f in ("endurance_limit", "ultimate_strength", "safety"):
             v = getattr(self, f)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"ShaftStress: {f}={v!r} must be > 0")
 
+    def check(self, model) -> None:
+        _check_shaft(model, self.shaft, "ShaftStress")
+
     def utilisation(self, point) -> Float[Array, "n ne 2"]:
-        s = 0 if self.shaft == "driving" else 1
+        s = _slot(point, self.shaft, "ShaftStress")
         do, di = point.sections[s]
         return section_utilisation(point.bending[s], point.torque[s], do, di,
                                    self.endurance_limit, self.ultimate_strength, self.safety)
@@ -601,7 +677,8 @@ class ShaftStress(AbstractConstraint):
 
 class FrequencyMargin(AbstractConstraint):
     r"""The shaft's first bending natural frequency (rigid radial supports at its bearings) at
-    least `(1 + margin)` × the mesh frequency.
+    least `(1 + margin)` × the mesh frequency (on a gear train: the highest mesh frequency of
+    the meshes the shaft's gears are in, `DesignPoint.shaft_f_mesh`).
 
     The frequency is not taken by an eigenvalue index: every bending mode $i$ of the supported
     shaft gives $g_i = (1 + m) f_m / f_i - 1$, and the constraint is their smooth maximum
@@ -621,17 +698,23 @@ class FrequencyMargin(AbstractConstraint):
     temperature: float = eqx.field(static=True, default=0.005)
 
     def __check_init__(self):
-        if self.shaft not in ("driving", "driven"):
-            raise ValueError(f"FrequencyMargin: shaft={self.shaft!r} must be 'driving' or 'driven'")
+        _check_shaft_name(self.shaft, "FrequencyMargin")
         if not (np.isfinite(self.margin) and self.margin >= 0):
             raise ValueError(f"FrequencyMargin: margin={self.margin!r} must be >= 0")
         if not (np.isfinite(self.temperature) and self.temperature > 0):
             raise ValueError(f"FrequencyMargin: temperature={self.temperature!r} must be > 0")
 
+    def check(self, model) -> None:
+        s = _check_shaft(model, self.shaft, "FrequencyMargin")
+        nodes = _shaft_bearing_nodes(model, s)
+        if len(nodes) < 2:
+            raise ValueError(f"FrequencyMargin: shaft={self.shaft!r} has {len(nodes)} bearing "
+                             "node(s); the bending frequency on rigid supports needs two")
+
     def per_mode(self, point) -> Float[Array, " modes"]:
         """$g_i$ of every bending mode of the supported shaft, ascending frequency."""
-        s = 0 if self.shaft == "driving" else 1
-        return (1.0 + self.margin) * point.f_mesh / point.f_modes[s] - 1.0
+        s = _slot(point, self.shaft, "FrequencyMargin")
+        return (1.0 + self.margin) * _point_f_mesh(point, s) / point.f_modes[s] - 1.0
 
     def __call__(self, point):
         return smooth_max(self.per_mode(point), self.temperature)
@@ -742,16 +825,21 @@ def section_loads(model, layout, geom, s: int, q):
     return jnp.max(M, axis=0), jnp.abs(jnp.mean(T, axis=0)), sec
 
 
+def _shaft_bearing_nodes(model, s: int) -> set:
+    """The journal nodes of the bearings on shaft `s` (substructure index)."""
+    from .geometry import shaft_names
+
+    name = shaft_names(model)[s]
+    return {b.shaft_node for b in model.case.bearings if b.shaft == name}
+
+
 def _bending_frequencies(model, s: int) -> Float[Array, " modes"]:
     """Bending frequencies of shaft `s` on rigid radial supports at its bearing nodes (the
     x–z plane: ux, θy of every condensation node; the condensed, Guyan mass), ascending, Hz."""
     from .geometry import generalized_eigh
 
     sub = model.substructures[s]
-    case = model.case
-    shaft = case.driving_shaft if s == 0 else case.driven_shaft
-    brg = {b.shaft_node for b in case.bearings if b.shaft == ("driving" if s == 0 else "driven")}
-    del shaft
+    brg = _shaft_bearing_nodes(model, s)
     keep = []
     for i, n in enumerate(sub.node_names):
         if n not in brg:
@@ -769,7 +857,8 @@ class ShaftDesignObjective(eqx.Module):
 
     $$J(z) = \phi(\mathrm{point}(z)) + w\sum_c \max(g_c, 0)^2,$$
 
-    with $\phi$ the objective (default: the total shaft material mass over its baseline) and
+    with $\phi$ the objective (default: the material mass of the shafts, all of them or those
+    named in `mass_shafts`, over its baseline) and
     $g_c \le 0$ the constraints (:class:`MetricLimit`, :class:`ShaftStress`,
     :class:`FrequencyMargin`, :class:`BearingLife`, or any :class:`AbstractConstraint`), an exterior quadratic
     penalty of weight $w$ (so an optimum may violate a constraint by $O(1/w)$; the result
@@ -782,6 +871,8 @@ class ShaftDesignObjective(eqx.Module):
     - `design`: a :class:`BoundedDesign` (geometry and/or other parameters).
     - `accel_g`: the envelope, overloads along body x, g, `(n,)`.
     - `objective`: `"mass"` or a function `DesignPoint -> scalar`.
+    - `mass_shafts`: the shafts whose mass `"mass"` counts (names: `"driving"`, `"driven"` or
+      a gear train's shafts); None (default): every shaft.
     - `constraints`: a sequence of constraints.
     - `penalty`: weight $w > 0$.
     - `settings`: `simulate` keyword settings.
@@ -795,13 +886,15 @@ class ShaftDesignObjective(eqx.Module):
     penalty: float = eqx.field(static=True)
     baseline: Float[Array, " P"]
     baseline_summary: dict
-    baseline_masses: Float[Array, " 2"]
+    baseline_masses: Float[Array, " shafts"]
     settings: tuple = eqx.field(static=True)
+    mass_shafts: tuple[int, ...] | None = eqx.field(static=True, default=None)
 
     def __init__(self, model: Gearbox, design: BoundedDesign,
                  accel_g: Float[ArrayLike, " n"] | Sequence[float], *,
                  objective: Callable | str = "mass", constraints: Sequence = (),
-                 penalty: float = 100.0, **settings):
+                 penalty: float = 100.0, mass_shafts: Sequence[str] | None = None,
+                 **settings):
         from . import geometry as geo
 
         if not (np.isfinite(penalty) and penalty > 0.0):
@@ -814,6 +907,17 @@ class ShaftDesignObjective(eqx.Module):
                 raise ValueError(f"ShaftDesignObjective: constraint {c!r} is not an "
                                  "AbstractConstraint")
             c.check(model)
+        if mass_shafts is not None:
+            items = (mass_shafts,) if isinstance(mass_shafts, str) else tuple(mass_shafts)
+            if not items:
+                raise ValueError("ShaftDesignObjective: mass_shafts is empty (None: every shaft)")
+            idx = tuple(_check_shaft(model, n, "ShaftDesignObjective.mass_shafts") for n in items)
+            if len(set(idx)) != len(idx):
+                raise ValueError(f"ShaftDesignObjective: mass_shafts={list(items)} names a shaft "
+                                 "twice")
+            self.mass_shafts = idx
+        else:
+            self.mass_shafts = None
         accel_g = jnp.atleast_1d(jnp.asarray(accel_g, dtype=float))
         design = design.resolve(model)
         params = resolve_parameters(design.names, model, LevelFlight(0.0))
@@ -848,28 +952,34 @@ class ShaftDesignObjective(eqx.Module):
         lay = geo.model_layouts(self.model)
         geoms = geo.shaft_geometries(self.model, gvals)
         settings = {**dict(self.settings), "throw": False}
+        shafts = range(len(lay))
 
         def one(a):
             res = simulate(mo, LevelFlight(a * G0), **settings)
-            loads = [section_loads(mo, lay[s], geoms[s], s, res.q) for s in (0, 1)]
+            loads = [section_loads(mo, lay[s], geoms[s], s, res.q) for s in shafts]
             return (summarize(res, mo), res.result == RESULTS.successful,
                     tuple(ld[0] for ld in loads), tuple(ld[1] for ld in loads))
 
         summ, ok, bend, torq = jax.vmap(one)(self.accel_g)
         secs = tuple(section_loads(mo, lay[s], geoms[s], s, jnp.zeros((1, mo.n_dof)))[2]
-                     for s in (0, 1))
-        f_modes = tuple(_bending_frequencies(mo, s) for s in (0, 1))
+                     for s in shafts)
+        f_modes = tuple(_bending_frequencies(mo, s) for s in shafts)
         pt = DesignPoint(model=mo, values=values, summary=summ, baseline=self.baseline_summary,
                          masses=geo.masses(self.model, gvals),
                          baseline_masses=self.baseline_masses, bending=bend, torque=torq,
                          sections=secs,
                          f_bending=jnp.stack([f[0] for f in f_modes]), f_modes=f_modes,
-                         f_mesh=float(self.model.f_mesh))
+                         f_mesh=float(self.model.f_mesh),
+                         shaft_names=geo.shaft_names(self.model),
+                         shaft_f_mesh=shaft_mesh_frequencies(self.model))
         return pt, valid & jnp.all(ok)
 
     def objective_value(self, point: DesignPoint) -> Float[Array, ""]:
         if self.objective == "mass":
-            return jnp.sum(point.masses) / jnp.sum(point.baseline_masses)
+            if self.mass_shafts is None:
+                return jnp.sum(point.masses) / jnp.sum(point.baseline_masses)
+            idx = np.asarray(self.mass_shafts)
+            return jnp.sum(point.masses[idx]) / jnp.sum(point.baseline_masses[idx])
         return self.objective(point)
 
     def terms(self, z: Float[Array, " P"]) -> dict:

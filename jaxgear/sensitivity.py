@@ -17,10 +17,10 @@ A *parameter* is a named scalar of the model or the maneuver; `wrt` lists them b
 | `mesh.te_amplitude{k}`                 | TE harmonic $A_k$ alone, m                  | `amplitudes[k-1]`              |
 | `input_torque`, `load_stiffness`, `modal_damping_ratio` | N·m, N·m/rad, -            | `Gearbox` fields               |
 | `{shaft}.segment{j}.length`, `.d_outer`, `.d_inner` | segment j (1-based) length / diameters, m | shafts rebuilt (below) |
-| `bearing{i}.z`, `{shaft}.gear.z`, `{shaft}.{node}.z` | axial positions from the shaft start, m | shafts rebuilt (below) |
+| `bearing{i}.z`, `bearing_<name>.z`, `{shaft}.gear.z`, `{shaft}.gear_<gear>.z`, `{shaft}.{node}.z` | axial positions from the shaft start, m | shafts rebuilt (below) |
 
 **Geometry parameters** (docs/shafts.md#differentiable-geometry) are not stored in the model:
-setting them rebuilds both shafts, the mesh and load-coupling damping and the Ritz basis in JAX
+setting them rebuilds the shafts, the mesh and load-coupling damping and the Ritz basis in JAX
 (:func:`jaxgear.geometry.with_geometry`), once for all the geometry parameters of a call, after
 the other parameters are set. Their value is the case's (`model.case`). A `wrt` entry can also
 be a selector in the `eqx.tree_at` style, `lambda g: g.driven.segments[1].d_outer`
@@ -35,7 +35,9 @@ the train (or `casing`); bearings are numbered 1..n in the train's bearing order
 first mesh and `mesh_<name>.damping_ratio`, `mesh_<name>.te_amplitude[k]` any mesh by name
 ($c_m$ of each mesh with the inertias of its own two shafts). The metrics are the train's
 summary names, per-mesh `mesh_<name>_...` and by-name `bearing_<name>_...` included
-(:func:`jaxgear.metrics.model_summary_names`). Shaft geometry parameters are two-shaft only.
+(:func:`jaxgear.metrics.model_summary_names`). Shaft geometry parameters name the train's
+shafts, `idler.segment2.d_outer`, `bearing_idler_front.z` (or by number), and its gears,
+`idler.gear_g_idler.z` (`idler.gear.z` for a shaft's only gear; :mod:`jaxgear.geometry`).
 
 A parameter that covers several entries of an array (radial = x and y,
 tilt = θx and θy) is their common value: setting it to `p` shifts every entry of the group by
@@ -308,9 +310,6 @@ def _parse(name: str | Callable, model, maneuver) -> _Param:
 
         return _Param(name, lambda mo, ma: where_s(mo),
                       lambda mo, ma, p: (eqx.tree_at(where_s, mo, jnp.asarray(p)), ma))
-    if _geo.is_geometry_name(name) and model.mesh_names:
-        raise ValueError(f"sensitivity parameter {name!r}: shaft geometry parameters are not "
-                         "available for gear trains (docs/gear-trains.md)")
     if _geo.is_geometry_name(name):
         key = _geo.geometry_keys(model, name)
         if not isinstance(model.basis, jax.core.Tracer):
@@ -382,7 +381,7 @@ def parameter_names(model: Gearbox, maneuver: AbstractManeuver | None = None) ->
         names += ([f"mesh_{mn}.te_amplitude"] * (n_k > 0)
                   + [f"mesh_{mn}.te_amplitude{j}" for j in range(1, n_k + 1)])
     names += list(_MODEL_SCALARS)
-    if model.case is not None and not model.mesh_names:
+    if model.case is not None:
         names += list(_geo.geometry_names(model))
     return tuple(names)
 
