@@ -498,12 +498,12 @@ class DesignPoint(eqx.Module):
     values: dict
     summary: dict
     baseline: dict
-    masses: Float[Array, " 2"]
-    baseline_masses: Float[Array, " 2"]
+    masses: Float[Array, " shafts"]
+    baseline_masses: Float[Array, " shafts"]
     bending: tuple
     torque: tuple
     sections: tuple
-    f_bending: Float[Array, " 2"]
+    f_bending: Float[Array, " shafts"]
     f_modes: tuple
     f_mesh: float = eqx.field(static=True)
     shaft_names: tuple[str, ...] = eqx.field(static=True, default=("driving", "driven"))

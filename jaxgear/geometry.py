@@ -520,7 +520,7 @@ def basis_selection(model) -> tuple[tuple[int, ...], tuple[bool, ...]]:
     return out
 
 
-def ritz_basis_jax(model, selection: tuple[tuple[int, ...], bool]):
+def ritz_basis_jax(model, selection: tuple[tuple[int, ...], tuple[bool, ...] | bool]):
     """`jaxgear.build`'s Ritz basis of `model` in JAX, differentiable (module docstring).
 
     **Arguments:**

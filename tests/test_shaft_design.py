@@ -64,9 +64,10 @@ def test_bad_design_input(model, names, lo, hi, match):
         jg.EnvelopeObjective(model, d, ENVELOPE, **SETTINGS)
 
 
-def test_bad_constraints():
-    with pytest.raises(ValueError, match="shaft='middle'"):
-        jg.ShaftStress("middle", 3e8, 1e9)
+def test_bad_constraints(model):
+    # any name may be a gear train's shaft: checked against the model (by the objective)
+    with pytest.raises(ValueError, match="shaft='middle' is not a shaft of the model"):
+        jg.ShaftStress("middle", 3e8, 1e9).check(model)
     with pytest.raises(ValueError, match="endurance_limit=-1"):
         jg.ShaftStress("driving", -1.0, 1e9)
     with pytest.raises(ValueError, match="unknown metric 'dte'"):

@@ -17,6 +17,7 @@ shaft, the mass of a set of shafts) against hand values.
 """
 
 import dataclasses
+import math
 
 import diffrax as dfx
 import equinox as eqx
@@ -24,13 +25,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.linalg
 
 import jaxgear as jg
 from jaxgear import geometry as geo
 from jaxgear import sensitivity as sens
 
-#: as tests/test_train_gradients.py: two mesh periods after 2 ms, a constant solver step
-SETTINGS = {"duration": 2 / 575.0, "transient": 0.002, "sample_rate": 25600.0,
+#: a constant solver step (as tests/test_train_gradients.py), one mesh period after 1 ms
+SETTINGS = {"duration": 1 / 575.0, "transient": 0.001, "sample_rate": 25600.0,
             "stepsize_controller": dfx.ConstantStepSize()}
 MEANS = ("bearing_idler_front_radial_mean", "bearing_idler_rear_radial_mean",
          "bearing_pad_front_radial_mean", "bearing_input_rear_radial_mean",
@@ -167,15 +169,15 @@ def test_train_jax_rebuild_equals_build(model):
         np.testing.assert_allclose(P.T @ M @ P, np.eye(P.shape[1]), atol=1e-9)
         assert np.max(np.abs(P0 - P @ (P.T @ M @ P0))) < 1e-9  # the same subspace
 
-    names = ("input.segment2.d_outer", "idler.segment1.d_outer", "pad.segment1.length")
+    # one parameter or more on each shaft; the same keys twice (one compiled rebuild)
+    names = ("input.segment2.d_outer", "idler.segment1.d_outer", "bearing_idler_front.z",
+             "pad.segment2.d_inner")
     keys = [geo.geometry_keys(model, n) for n in names]
-    assert sorted(k[0] for k in keys) == [0, 1, 2]  # one parameter on each shaft
-    nominal = {k: jnp.asarray(geo.nominal_value(model, k)) for k in keys}
-    compare(rebuild(model, nominal), model)
+    assert sorted({k[0] for k in keys}) == [0, 1, 2]
+    nominal = {k: geo.nominal_value(model, k) for k in keys}
+    compare(rebuild(model, {k: jnp.asarray(v) for k, v in nominal.items()}), model)
     # a perturbed geometry: the fresh build has the same mesh topology, so round-off
-    vals = {geo.geometry_keys(model, "idler.segment1.d_outer"): 0.052,
-            geo.geometry_keys(model, "bearing_idler_front.z"): 0.020,
-            geo.geometry_keys(model, "pad.segment2.d_inner"): 0.020}
+    vals = dict(zip(keys, (1.05 * nominal[keys[0]], 0.052, 0.020, 0.020)))
     out = rebuild(model, {k: jnp.asarray(v) for k, v in vals.items()})
     fresh = jg.build(geo.rebuild_case(model, vals))
     compare(out, fresh)
@@ -220,3 +222,72 @@ def test_train_geometry_gradient_matches_full_rebuild(gradients, j):
         assert abs(FD[i, j]) > 0, (WRT[j], m)
         err = abs(J[i, j] - FD[i, j]) / abs(FD[i, j])
         assert err <= tol, (WRT[j], m, J[i, j], FD[i, j], err)
+
+
+def _plane_frequencies(sub, bearing_nodes):
+    """Bending frequencies of a condensed shaft on rigid radial supports at `bearing_nodes`
+    (x–z plane: ux of the free nodes, θy of all), NumPy, Hz."""
+    keep = []
+    for i, n in enumerate(sub.node_names):
+        if n not in bearing_nodes:
+            keep.append(6 * i)
+        keep.append(6 * i + 4)
+    keep = np.asarray(keep)
+    K = np.asarray(sub.stiffness)[np.ix_(keep, keep)]
+    M = np.asarray(sub.M)[np.ix_(keep, keep)]
+    lam = scipy.linalg.eigh(0.5 * (K + K.T), 0.5 * (M + M.T), eigvals_only=True)
+    return np.sqrt(lam) / (2 * np.pi)
+
+
+@pytest.mark.slow
+def test_train_shaft_design_objective(model):
+    """The shaft-design objective on the train: the mass of a set of shafts (the idler alone)
+    against the hand formula, the frequency margin of a named shaft against a NumPy
+    eigensolve of a fresh build, a per-mesh metric limit, per-shaft section loads."""
+    names = ("idler.segment1.d_outer", "bearing_idler_front.z")
+    design = jg.BoundedDesign(names, [0.045, 0.008], [0.060, 0.030])
+    cons = [jg.ShaftStress("idler", 650e6, 1200e6), jg.FrequencyMargin("idler", 0.2),
+            jg.MetricLimit("mesh_idler_pad_dte_rms")]
+    obj = jg.ShaftDesignObjective(model, design, (0.0, 20.0), constraints=cons,
+                                  mass_shafts=("idler",), **SETTINGS)
+    new = {"idler.segment1.d_outer": 0.052, "bearing_idler_front.z": 0.020}
+
+    @eqx.filter_jit
+    def terms(o, z):  # ShaftDesignObjective.terms, and the point it comes from
+        pt, ok = o.point(z)
+        return {"objective": o.objective_value(pt), "ok": ok,
+                **{c.label: c(pt) for c in o.constraints}}, pt
+
+    z0 = design.from_params(dict(zip(names, obj.baseline)))
+    z1 = design.from_params(new)
+    (t0, _), (t1, p1) = terms(obj, z0), terms(obj, z1)
+    assert bool(t0["ok"]) and bool(t1["ok"])
+    assert float(t0["objective"]) == pytest.approx(1.0, rel=1e-12)
+    assert float(t0["worst-case mesh_idler_pad_dte_rms"]) == pytest.approx(0.0, abs=1e-12)
+    # mass of the idler alone: rho pi/4 sum (do^2 - di^2) L
+    idler = model.case.shafts[1]
+
+    def mass(d1):
+        return idler.material.rho * sum(
+            0.25 * math.pi * ((d1 if j == 0 else s.d_outer) ** 2 - s.d_inner**2) * s.length
+            for j, s in enumerate(idler.segments))
+
+    assert float(t1["objective"]) == pytest.approx(mass(0.052) / mass(0.05), rel=1e-12)
+    assert float(p1.shaft_mass("idler")) == pytest.approx(mass(0.052), rel=1e-12)
+    assert float(p1.shaft_mass()) == pytest.approx(float(jnp.sum(p1.masses)), rel=1e-14)
+    # every per-shaft field has the train's three shafts; each shaft sees 575 Hz (23 x 25 Hz)
+    assert p1.shaft_names == ("input", "idler", "pad") and p1.masses.shape == (3,)
+    assert len(p1.bending) == len(p1.sections) == len(p1.f_modes) == 3
+    assert p1.shaft_f_mesh == pytest.approx((575.0,) * 3, rel=1e-12)
+    # the frequency margin of the idler at the new geometry: a fresh NumPy build's shaft
+    fresh = jg.build(geo.rebuild_case(model, {geo.geometry_keys(model, n): v
+                                              for n, v in new.items()}))
+    brg = {b.shaft_node for b in model.case.bearings if b.shaft == "idler"}
+    f = _plane_frequencies(fresh.substructures[1], brg)
+    np.testing.assert_allclose(np.asarray(p1.f_modes[1]), f, rtol=1e-8)
+    g_exact = 1.2 * 575.0 / f[0] - 1.0
+    g = float(t1["idler shaft frequency margin"])
+    assert g_exact - 1e-10 <= g <= g_exact + cons[1].temperature * np.log(len(f)) + 1e-10
+    # the stress of the idler changes with its diameter and bearing position
+    u0, u1 = (float(t["idler shaft stress"]) for t in (t0, t1))
+    assert np.isfinite(u0) and np.isfinite(u1) and abs(u1 - u0) > 1e-4 * abs(1.0 + u0)

@@ -78,7 +78,7 @@ def test_train_parameter_names_and_mapping(model):
     for bad, match in (("bearing_nowhere.k_radial", "no bearing named 'nowhere'"),
                        ("driving.disk_mass", "no shaft 'driving'"),
                        ("mesh_m9.damping_ratio", "no mesh 'm9'"),
-                       ("driving.segment1.length", "not available for gear trains")):
+                       ("driving.segment1.length", "no shaft 'driving'")):
         with pytest.raises(ValueError, match=match):
             sens.get_parameters(model, man, (bad,))
     with pytest.raises(ValueError, match="unknown metric 'bearing_nowhere_radial_mean'"):
