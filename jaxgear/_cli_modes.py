@@ -19,9 +19,10 @@ import sys
 import tempfile
 
 MODES_HELP = "natural frequencies, mode shapes, energy fractions and a Campbell diagram"
-MODES_DESCRIPTION = ("Linearise the model at its static state and write modes.csv (frequencies, "
-                     "whirl, energy fractions per part, with a units row), modes.nc (with the "
-                     "shapes), campbell.png and mode_energy.png (docs/modes.md).")
+MODES_DESCRIPTION = ("Linearise the model (a gear pair or a gear train) at its static state and "
+                     "write modes.csv (frequencies, whirl, energy fractions per part, with a "
+                     "units row), modes.nc (with the shapes), campbell.nc, campbell.png and "
+                     "mode_energy.png (docs/modes.md).")
 SWEEP_HELP = "periodic steady states over a range of input speeds (both directions)"
 SWEEP_DESCRIPTION = ("Solve the periodic steady state at each speed by shooting, continuing from "
                      "the previous speed, sweeping up and/or down, and write speed_sweep.csv "
@@ -156,17 +157,20 @@ def run_modes(args: argparse.Namespace, *, prepare_case, build_model) -> int:
     rows = md.table()
     header = list(rows[0]) if rows else ["mode", "frequency_Hz"]
     units = ["1" if h != "frequency_Hz" else "Hz" for h in header]
-    units = [("-" if h in ("whirl", "strain_dominant", "kinetic_dominant") else u)
-             for h, u in zip(header, units)]
+    units = [("-" if h in ("whirl", "whirl_shaft", "strain_dominant", "kinetic_dominant")
+              else u) for h, u in zip(header, units)]
     figs = {"campbell": campbell(model, camp, data=cd), "mode_energy": _energy_figure(md)}
     ds = md.to_xarray()
     ds.attrs["case"] = case.name
-    names = _write(out, {"modes.csv": (header, units, rows)}, {"modes.nc": ds}, figs)
+    dc = cd.to_xarray()
+    dc.attrs["case"] = case.name
+    names = _write(out, {"modes.csv": (header, units, rows)}, {"modes.nc": ds, "campbell.nc": dc},
+                   figs)
     stages.done()
-    print(f"{'mode':>4} {'f [Hz]':>10} {'whirl':>8}  dominant strain / kinetic")
+    print(f"{'mode':>4} {'f [Hz]':>10} {'whirl':>8} {'of shaft':>10}  dominant strain / kinetic")
     for r in rows:
-        print(f"{r['mode']:>4} {r['frequency_Hz']:>10.2f} {r['whirl']:>8}  "
-              f"{r['strain_dominant']} / {r['kinetic_dominant']}")
+        print(f"{r['mode']:>4} {r['frequency_Hz']:>10.2f} {r['whirl']:>8} "
+              f"{r['whirl_shaft']:>10}  {r['strain_dominant']} / {r['kinetic_dominant']}")
     if cd.crossings and not args.quiet:
         print(f"{len(cd.crossings)} crossings of order lines with modes (campbell.png)",
               file=sys.stderr)

@@ -3,7 +3,7 @@ r"""Natural frequencies, mode shapes, energy fractions, whirl and Campbell diagr
 The coupled model is linearised at its static equilibrium $q_s$ (docs/equations.md) in the full
 condensed coordinates (not only the Ritz basis):
 
-$$M\ddot x + (Ω_1 G_1 + Ω_2 G_2)\dot x + K_t x = 0,\qquad
+$$M\ddot x + \Big(\sum_s Ω_s G_s\Big)\dot x + K_t x = 0,\qquad
   K_t = K_{lin} - \partial_q F_{nl,mean}(q_s) - \partial_q F_{base}(q_s),$$
 
 with the mean mesh stiffness at the static centre distance and dead-zone state, every
@@ -14,16 +14,18 @@ space, $λ = iω$; each mode is reported once, with $ω > 0$.
 
 **Energy fractions.** With the (complex) shape $x$, the strain energy of a part is
 $\tfrac12 \mathrm{Re}(x^H K_p x)$ and its kinetic energy $\tfrac12 ω^2 x^H M_p x$, where
-$\sum_p K_p = K_t$ (each shaft, the casing, each bearing, the mesh spring, the load coupling,
-the base-motion stiffness) and $\sum_p M_p = M$ (each shaft, the casing; bearings, mesh and
+$\sum_p K_p = K_t$ (each shaft, the casing, each bearing, each mesh spring, the load
+coupling, the base-motion stiffness) and $\sum_p M_p = M$ (each shaft, the casing; bearings, mesh and
 coupling are massless). Each set of fractions sums to one.
 
 **Whirl.** For each shaft the whirl measure is
 $w = -2\,\mathrm{sgn}(Ω)\sum \mathrm{Im}(\bar X Y) / \sum(|X|^2 + |Y|^2)$ over the shaft's
 node translations $(X, Y) = (u_x, u_y)$ and tilts $(θ_x, θ_y)$: $+1$ for a circular orbit in
 the shaft's direction of rotation (forward), $-1$ against it (backward), 0 for a planar
-(or torsional, axial) motion. A mode's label comes from the shaft with more kinetic energy:
-`forward` for $w > 0.1$, `backward` for $w < -0.1$, `-` otherwise or at standstill.
+(or torsional, axial) motion, each shaft against its own spin direction. A mode's label comes
+from the shaft with the most kinetic energy in that mode (`Modes.whirl_shaft`): `forward` for
+$w > 0.1$, `backward` for $w < -0.1$, `-` otherwise or at standstill. A gear train
+(:func:`jaxgear.build_train`) is treated the same way over all its shafts and meshes.
 """
 
 from __future__ import annotations
@@ -51,8 +53,12 @@ __all__ = [
     "Modes",
     "campbell",
     "campbell_data",
+    "gyroscopic_matrix",
     "gyroscopic_modes",
+    "mesh_part_names",
     "modes",
+    "order_lines",
+    "shaft_names",
     "whirl_measure",
 ]
 
@@ -125,14 +131,19 @@ class Modes:
     - `frequency`: natural frequencies, Hz, `(k,)`.
     - `shapes`: mode shapes in the full condensed coordinates, `(n, k)` complex (real at
       standstill), largest component 1.
-    - `parts`: names of the energy parts (`shaft:<name>`, `casing`, `bearing:<name>`, `mesh`,
-      `load_coupling`, `base_motion`).
+    - `parts`: names of the energy parts (`shaft:<name>` for each shaft, `casing`,
+      `bearing:<name>` for each bearing, `mesh` (a two-shaft model) or `mesh:<name>` for
+      each mesh of a gear train, `load_coupling`, `base_motion`).
     - `strain_fraction`, `kinetic_fraction`: `(k, len(parts))`, each row sums to one.
-    - `whirl`: whirl measure per shaft, `(k, 2)` (driving, driven), in [−1, 1].
+    - `whirl`: whirl measure per shaft, `(k, s)` (shafts as `shaft_names`), in [−1, 1].
     - `whirl_label`: `forward`, `backward` or `-` per mode.
     - `speed`: input speed, rad/s; `rpm`: the same in r/min.
     - `dof_names`: one label per DOF (`<substructure>.<node>.<ux|uy|uz|rx|ry|rz>` or
       `<substructure>.mode<i>`).
+    - `shaft_names`: the shafts (`driving`, `driven` for a two-shaft model; a train's shaft
+      names in its order); `shaft_speed`: their spin speeds about +z, rad/s, `(s,)`.
+    - `whirl_shaft`: per mode, the shaft whose whirl measure gives the label (the one with
+      the most kinetic energy in the mode).
     """
 
     frequency: np.ndarray
@@ -144,6 +155,9 @@ class Modes:
     whirl_label: tuple[str, ...]
     speed: float
     dof_names: tuple[str, ...]
+    shaft_names: tuple[str, ...] = ("driving", "driven")
+    shaft_speed: np.ndarray | None = None
+    whirl_shaft: tuple[str, ...] = ()
 
     @property
     def rpm(self) -> float:
@@ -153,16 +167,18 @@ class Modes:
         return self.frequency.shape[0]
 
     def table(self) -> list[dict[str, Any]]:
-        """One row per mode: `mode`, `frequency_Hz`, `whirl`, the dominant strain and kinetic
-        parts and every energy fraction (`strain_<part>`, `kinetic_<part>`)."""
+        """One row per mode: `mode`, `frequency_Hz`, `whirl`, `whirl_shaft`, the whirl measure
+        of each shaft (`whirl_<shaft>`), the dominant strain and kinetic parts and every
+        energy fraction (`strain_<part>`, `kinetic_<part>`)."""
         rows = []
         for i in range(len(self)):
             r: dict[str, Any] = {"mode": i + 1, "frequency_Hz": float(self.frequency[i]),
                                  "whirl": self.whirl_label[i],
-                                 "whirl_driving": float(self.whirl[i, 0]),
-                                 "whirl_driven": float(self.whirl[i, 1]),
-                                 "strain_dominant": self.parts[int(np.argmax(self.strain_fraction[i]))],
-                                 "kinetic_dominant": self.parts[int(np.argmax(self.kinetic_fraction[i]))]}
+                                 "whirl_shaft": self.whirl_shaft[i] if self.whirl_shaft else "-"}
+            for j, sh in enumerate(self.shaft_names):
+                r[f"whirl_{sh}"] = float(self.whirl[i, j])
+            r["strain_dominant"] = self.parts[int(np.argmax(self.strain_fraction[i]))]
+            r["kinetic_dominant"] = self.parts[int(np.argmax(self.kinetic_fraction[i]))]
             for p, s, k in zip(self.parts, self.strain_fraction[i], self.kinetic_fraction[i]):
                 r[f"strain_{p}"] = float(s)
                 r[f"kinetic_{p}"] = float(k)
@@ -170,11 +186,14 @@ class Modes:
         return rows
 
     def to_xarray(self):
-        """An `xarray.Dataset` with coordinates `mode`, `part`, `dof`, `shaft`."""
+        """An `xarray.Dataset` on the dimensions `mode`, `part`, `dof` and `shaft` (labelled
+        with the mode numbers, part names, DOF names and shaft names)."""
         import xarray as xr
 
         k = len(self)
         mode = np.arange(1, k + 1)
+        spin = (np.full(len(self.shaft_names), np.nan) if self.shaft_speed is None
+                else np.asarray(self.shaft_speed, dtype=float))
         ds = xr.Dataset(
             {
                 "frequency": ("mode", self.frequency, {"units": "Hz",
@@ -190,9 +209,14 @@ class Modes:
                 "whirl": (("mode", "shaft"), self.whirl,
                           {"units": "1", "long_name": "whirl measure (+1 forward, -1 backward)"}),
                 "whirl_label": ("mode", np.asarray(self.whirl_label, dtype=str)),
+                "whirl_shaft": ("mode", np.asarray(self.whirl_shaft or ("-",) * k, dtype=str),
+                                {"long_name": "shaft whose whirl gives the label (most "
+                                              "kinetic energy)"}),
+                "shaft_speed": ("shaft", spin / RPM, {"units": "r/min",
+                                                      "long_name": "shaft spin speed about +z"}),
             },
             coords={"mode": mode, "part": list(self.parts), "dof": list(self.dof_names),
-                    "shaft": ["driving", "driven"]},
+                    "shaft": list(self.shaft_names)},
             attrs={"speed_rad_s": self.speed, "speed_rpm": self.rpm,
                    "definitions": "docs/modes.md"},
         )
@@ -210,6 +234,20 @@ def _dof_names(model: Gearbox) -> tuple[str, ...]:
             names += [f"{s.name}.{nd}.{c}" for c in comps]
         names += [f"{s.name}.mode{i + 1}" for i in range(s.n_modes)]
     return tuple(names)
+
+
+def shaft_names(model: Gearbox) -> tuple[str, ...]:
+    """The names of the model's shafts, in substructure order (`driving`, `driven` for a
+    two-shaft model)."""
+    return tuple(model.substructures[i].name for i in range(model.n_shafts))
+
+
+def mesh_part_names(model: Gearbox) -> tuple[str, ...]:
+    """The energy-part names of the meshes: `mesh` for a two-shaft model, `mesh:<name>` for
+    each mesh of a gear train."""
+    if not model.mesh_names:
+        return ("mesh",)
+    return tuple(f"mesh:{n}" for n in model.mesh_names)
 
 
 def _scatter(n, k6, ip, ic):
@@ -244,6 +282,7 @@ def _tangents(model: Gearbox, maneuver: AbstractManeuver):
 
 def _parts(model: Gearbox, maneuver: AbstractManeuver):
     """The stiffness and mass parts (name, K_p, M_p) that sum to K_t and M."""
+    from .gearbox import BearingCoupling
     from .results import RESULTS
 
     _, result, tangents, Kbase = _tangents(model, maneuver)
@@ -251,32 +290,36 @@ def _parts(model: Gearbox, maneuver: AbstractManeuver):
         raise ValueError("modes: the static equilibrium did not converge; the model cannot "
                          "be linearised there")
     n = model.n_dof
+    n_sh, n_mesh = model.n_shafts, len(model.meshes)
     elements = nonlinear_elements(model)
     parts_K: dict[str, np.ndarray] = {}
     parts_M: dict[str, np.ndarray] = {}
-    labels = ("shaft:" + model.substructures[0].name, "shaft:" + model.substructures[1].name)
     for i, s in enumerate(model.substructures):
         o = model.offsets[i]
-        name = labels[i] if i < 2 else "casing"
+        name = f"shaft:{s.name}" if i < n_sh else "casing"
         Kp, Mp = np.zeros((n, n)), np.zeros((n, n))
         Kp[o:o + s.n_dof, o:o + s.n_dof] = np.asarray(s.stiffness)
         Mp[o:o + s.n_dof, o:o + s.n_dof] = np.asarray(s.M)
         parts_K[name], parts_M[name] = Kp, Mp
     el_by_bearing = {}
-    for e, T in zip(elements[1:], tangents[1:]):
-        el_by_bearing[e.bearing.name] = (e, np.asarray(T))
+    for e, T in zip(elements[n_mesh:], tangents[n_mesh:]):
+        if isinstance(e, BearingCoupling):
+            el_by_bearing[e.bearing.name] = (e, np.asarray(T))
     for b in model.bearings:
-        K0 = np.asarray(b.linearise(jnp.zeros(6))[0])
+        # the constant part the gearbox folds into K (stiffness_matrix), plus, for a
+        # nonlinear bearing, the tangent of the rest (force − K_fold x) at the static state
+        K0 = np.asarray(b.fold_linearisation()[0])
         Kp = _scatter(n, K0, b.shaft_dofs, b.casing_dofs)
         if b.name in el_by_bearing:
             e, T = el_by_bearing[b.name]
             d = np.asarray(e.dofs)
             Kp[np.ix_(d, d)] += T
         parts_K[f"bearing:{b.name}"] = Kp
-    Km = np.zeros((n, n))
-    md = np.asarray(elements[0].dofs)
-    Km[np.ix_(md, md)] = np.asarray(tangents[0])
-    parts_K["mesh"] = Km
+    for name, e, T in zip(mesh_part_names(model), elements[:n_mesh], tangents[:n_mesh]):
+        Km = np.zeros((n, n))
+        md = np.asarray(e.dofs)
+        Km[np.ix_(md, md)] = np.asarray(T)
+        parts_K[name] = Km
     Kc = np.zeros((n, n))
     Kc[model.output_dof, model.output_dof] = float(model.load_stiffness)
     parts_K["load_coupling"] = Kc
@@ -285,6 +328,18 @@ def _parts(model: Gearbox, maneuver: AbstractManeuver):
     names = tuple(parts_K)
     zero = np.zeros((n, n))
     return names, [parts_K[p] for p in names], [parts_M.get(p, zero) for p in names]
+
+
+def gyroscopic_matrix(model: Gearbox) -> np.ndarray:
+    r"""$\sum_s Ω_s G_s$ of every shaft at the model's speed (each shaft at its own spin
+    speed `model.spin`), N·s/m, `(n, n)`."""
+    spin = np.asarray(model.spin)
+    n = model.n_dof
+    G = np.zeros((n, n))
+    for i in range(model.n_shafts):
+        s, o = model.substructures[i], model.offsets[i]
+        G[o:o + s.n_dof, o:o + s.n_dof] += spin[i] * np.asarray(s.G)
+    return G
 
 
 def modes(
@@ -298,20 +353,16 @@ def modes(
 
     **Arguments:**
 
-    - `model`: a built :class:`jaxgear.Gearbox`.
+    - `model`: a built :class:`jaxgear.Gearbox` (a two-shaft model or a gear train).
     - `speed`: input speed, rad/s (> 0, finite); default the model's own speed. The input
       torque, the static state and the gyroscopic terms follow it (`eqx.tree_at` on
-      `model.speed`, no rebuild). Use :data:`jaxgear.units.RPM` to convert from r/min.
+      `model.speed`, no rebuild; every shaft of a train at its own ratio to it). Use
+      :data:`jaxgear.units.RPM` to convert from r/min.
     - `maneuver`: the base motion of the static state (default 1 g level flight).
     - `max_frequency`: keep the modes up to this frequency, Hz (default: all).
 
     **Returns:** :class:`Modes` (`.to_xarray()` for a labelled dataset).
     """
-    if len(model.meshes) != 1 or model.n_shafts != 2:
-        raise NotImplementedError(
-            f"modes: a gear train ({model.n_shafts} shafts, {len(model.meshes)} meshes) is not "
-            "supported yet: the energy split and the whirl labels assume two shafts and one mesh "
-            "(docs/modes.md)")
     if speed is not None:
         speed = float(speed)
         if not (math.isfinite(speed) and speed > 0.0):
@@ -324,11 +375,8 @@ def modes(
     K = sum(Kp)
     M = np.asarray(model.mass_matrix())
     spin = np.asarray(model.spin)
-    G = np.zeros_like(M)
-    for i in range(2):
-        s, o = model.substructures[i], model.offsets[i]
-        G[o:o + s.n_dof, o:o + s.n_dof] += spin[i] * np.asarray(s.G)
-    w, X = gyroscopic_modes(M, K, G)
+    n_sh = model.n_shafts
+    w, X = gyroscopic_modes(M, K, gyroscopic_matrix(model))
     if max_frequency is not None:
         keep = w / (2 * np.pi) <= max_frequency
         w, X = w[keep], X[:, keep]
@@ -338,19 +386,22 @@ def modes(
                         for P in Mp], axis=1)
     strain_f = strain / np.sum(strain, axis=1, keepdims=True)
     kinetic_f = kinetic / np.sum(kinetic, axis=1, keepdims=True)
-    whirl = np.zeros((w.shape[0], 2))
-    for i in range(2):
+    whirl = np.zeros((w.shape[0], n_sh))
+    for i in range(n_sh):
         s, o = model.substructures[i], model.offsets[i]
         nodes = o + 6 * np.arange(len(s.node_names))
         ix = np.concatenate([nodes, nodes + 3])
         whirl[:, i] = whirl_measure(X, ix, ix + 1, float(spin[i]))
-    dom = np.argmax(kinetic_f[:, :2], axis=1)
+    # the shafts are the first n_sh parts (substructure order)
+    dom = np.argmax(kinetic_f[:, :n_sh], axis=1)
     wd = whirl[np.arange(w.shape[0]), dom]
     labels = tuple("forward" if v > WHIRL_THRESHOLD else "backward" if v < -WHIRL_THRESHOLD
                    else "-" for v in wd)
+    sh = shaft_names(model)
     return Modes(frequency=w / (2 * np.pi), shapes=X, parts=names, strain_fraction=strain_f,
                  kinetic_fraction=kinetic_f, whirl=whirl, whirl_label=labels,
-                 speed=float(model.speed), dof_names=_dof_names(model))
+                 speed=float(model.speed), dof_names=_dof_names(model), shaft_names=sh,
+                 shaft_speed=spin.astype(float), whirl_shaft=tuple(sh[int(j)] for j in dom))
 
 
 # ----------------------------------------------------------------------------- Campbell
@@ -360,9 +411,10 @@ def modes(
 class Campbell:
     """Natural frequencies against speed, with the excitation orders and their crossings.
 
-    **Fields:** `rpm` `(s,)`; `frequency` `(s, k)`, Hz (mode k by ascending frequency at each
-    speed, NaN beyond the modes kept); `whirl_label` `(s, k)`; `orders`: name → frequency per
-    r/min, Hz (`f = order · rpm`); `crossings`: list of `(order name, mode index, rpm, Hz)`
+    **Fields:** `rpm` `(s,)` (input speed); `frequency` `(s, k)`, Hz (mode k by ascending
+    frequency at each speed, NaN beyond the modes kept); `whirl_label` `(s, k)`; `orders`:
+    name → frequency per input r/min, Hz (`f = order · rpm`; :func:`order_lines`: every
+    shaft's and every mesh's); `crossings`: list of `(order name, mode index, rpm, Hz)`
     where an order line crosses a mode's frequency (linear interpolation between speeds).
     """
 
@@ -371,6 +423,66 @@ class Campbell:
     whirl_label: np.ndarray
     orders: dict[str, float]
     crossings: list[tuple[str, int, float, float]]
+
+    def to_xarray(self):
+        """An `xarray.Dataset` on the dimensions `rpm`, `mode` (rank in frequency), `order`
+        (the order lines, by name) and `crossing`."""
+        import xarray as xr
+
+        cr = self.crossings
+        return xr.Dataset(
+            {
+                "frequency": (("rpm", "mode"), self.frequency,
+                              {"units": "Hz", "long_name": "natural frequency"}),
+                "whirl_label": (("rpm", "mode"), np.asarray(self.whirl_label, dtype=str)),
+                "order_frequency_per_rpm": ("order", np.array(list(self.orders.values())),
+                                            {"units": "Hz/(r/min)",
+                                             "long_name": "order line f = value * rpm"}),
+                "crossing_order": ("crossing", np.array([c[0] for c in cr], dtype=str)),
+                "crossing_mode": ("crossing", np.array([c[1] + 1 for c in cr], dtype=int)),
+                "crossing_rpm": ("crossing", np.array([c[2] for c in cr], dtype=float),
+                                 {"units": "r/min"}),
+                "crossing_frequency": ("crossing", np.array([c[3] for c in cr], dtype=float),
+                                       {"units": "Hz"}),
+            },
+            coords={"rpm": ("rpm", self.rpm, {"units": "r/min"}),
+                    "mode": np.arange(1, self.frequency.shape[1] + 1),
+                    "order": list(self.orders)},
+            attrs={"definitions": "docs/modes.md#campbell-diagram"},
+        )
+
+
+def order_lines(model: Gearbox, mesh_harmonics: int = 2) -> dict[str, float]:
+    """The Campbell diagram's excitation orders: name → frequency per input r/min, Hz.
+
+    A gear pair: `1x driving shaft`, `1x driven shaft`, `hx mesh`. A gear train: `1x <shaft>
+    shaft` for every shaft and `hx mesh <name>` for every mesh, from the exact orders of
+    `jaxgear.steady.speed_orders`; lines that coincide (meshes that share a gear, shafts at
+    the same speed) are drawn once, their names joined (`1x mesh m1,m2`).
+    """
+    from .steady import speed_orders
+
+    if not model.mesh_names:
+        z1, z2 = model.teeth
+        orders = {"1x driving shaft": 1.0 / 60.0, "1x driven shaft": z1 / z2 / 60.0}
+        for h in range(1, mesh_harmonics + 1):
+            orders[f"{h}x mesh"] = h * z1 / 60.0
+        return orders
+    shafts, meshes = speed_orders(model)
+
+    def grouped(d):
+        out: dict = {}
+        for name, o in d.items():
+            out.setdefault(abs(o), []).append(name)
+        return out
+
+    orders = {}
+    for o, names in grouped(shafts).items():
+        orders[f"1x {','.join(names)} shaft"] = float(o) / 60.0
+    for h in range(1, mesh_harmonics + 1):
+        for o, names in grouped(meshes).items():
+            orders[f"{h}x mesh {','.join(names)}"] = float(h * o) / 60.0
+    return orders
 
 
 def _check_rpm(rpm, where: str) -> np.ndarray:
@@ -407,10 +519,7 @@ def campbell_data(
     r = _check_rpm(rpm, "campbell")
     if max_frequency is None:
         max_frequency = float(model.settings.cutoff_frequency)
-    z1, z2 = model.teeth
-    orders = {"1x driving shaft": 1.0 / 60.0, "1x driven shaft": z1 / z2 / 60.0}
-    for h in range(1, mesh_harmonics + 1):
-        orders[f"{h}x mesh"] = h * z1 / 60.0
+    orders = order_lines(model, mesh_harmonics)
     ms = [modes(model, float(x) * RPM, maneuver=maneuver, max_frequency=max_frequency) for x in r]
     k = max(len(m) for m in ms)
     F = np.full((r.size, k), np.nan)

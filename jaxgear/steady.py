@@ -64,7 +64,7 @@ from jaxtyping import Array, ArrayLike, Float
 from .bearing import bearing_load_components
 from .gear.runtime import RuntimeMesh
 from .gear.runtime import evaluate_mesh as _runtime_mesh_force
-from .gearbox import Gearbox
+from .gearbox import Gearbox, model_bearings
 from .maneuver import AbstractManeuver, LevelFlight, PeriodicLoad, RotatingBase
 from .results import RESULTS
 from .solve import (
@@ -89,6 +89,7 @@ __all__ = [
     "SteadyState",
     "excitation_periods",
     "periodic_orbit",
+    "speed_orders",
     "speed_sweep",
     "steady_metrics",
     "steady_state",
@@ -539,15 +540,23 @@ def _gearbox_field(t, y, args):
 
 
 def without_runouts(model: Gearbox) -> Gearbox:
-    """`model` with the runouts of the transmission error and of the backlash set to zero
-    (the excitation is then periodic over one mesh period; docs/steady-state.md#periods)."""
-    gm = model.mesh.mesh
+    """`model` with the runouts of the transmission error and of the backlash set to zero in
+    every mesh (the excitation is then periodic over the common period of the meshes, one
+    mesh period for a gear pair; docs/steady-state.md#periods)."""
     z = jnp.zeros(())
-    return eqx.tree_at(
-        lambda m: (m.mesh.mesh.error.runout1, m.mesh.mesh.error.runout2,
-                   m.mesh.mesh.backlash.runout1, m.mesh.mesh.backlash.runout2),
-        model, (z + 0.0 * gm.error.runout1, z + 0.0 * gm.error.runout2,
+
+    def zeroed(m, get):
+        gm = get(m).mesh
+        return eqx.tree_at(
+            lambda x: (get(x).mesh.error.runout1, get(x).mesh.error.runout2,
+                       get(x).mesh.backlash.runout1, get(x).mesh.backlash.runout2),
+            m, (z + 0.0 * gm.error.runout1, z + 0.0 * gm.error.runout2,
                 z + 0.0 * gm.backlash.runout1, z + 0.0 * gm.backlash.runout2))
+
+    model = zeroed(model, lambda m: m.mesh)
+    for k in range(len(model.extra_meshes or ())):
+        model = zeroed(model, lambda m, k=k: m.extra_meshes[k])
+    return model
 
 
 def _is_zero(x) -> bool:
@@ -564,26 +573,155 @@ def _time_invariant(maneuver: AbstractManeuver) -> bool:
     return isinstance(maneuver, RotatingBase) or bool(maneuver.steady)
 
 
-def excitation_periods(model: Gearbox, maneuver: AbstractManeuver | None = None) -> int:
-    """The period of the excitation in mesh periods (docs/steady-state.md#periods).
+@dataclasses.dataclass(frozen=True)
+class _MeshTopology:
+    """One mesh for the periods: its name, teeth of gears a and b, the exact spin of gear a
+    per input revolution (signed) and the names of the shafts of gears a and b."""
 
-    1 without runouts; with a runout on shaft i the shaft period (z_i mesh periods) enters,
-    with a :class:`jaxgear.PeriodicLoad` of engine order k = p/q the load period
-    (z_1 q / p mesh periods); the result is their least common multiple (in whole mesh
-    periods).
+    name: str
+    z_a: int
+    z_b: int
+    ratio_a: Fraction
+    shaft_a: str
+    shaft_b: str
+
+
+def _exact(r: float, what: str) -> Fraction:
+    x = Fraction(float(r)).limit_denominator(10**6)
+    if not math.isclose(float(x), float(r), rel_tol=1e-12, abs_tol=0.0):
+        raise ValueError(f"excitation_periods: {what} = {float(r)!r} is not a ratio of integers; "
+                         "the excitation has no common period (build the model from a "
+                         "jaxgear.Train or a jaxgear.Case: its speed ratios are exact)")
+    return x
+
+
+def _mesh_topology(model: Gearbox) -> tuple[_MeshTopology, ...]:
+    """Every mesh of `model` with exact speed ratios from the integer tooth counts: a gear
+    train's from its :class:`jaxgear.Train` (through the meshes from the input shaft), a gear
+    pair's from `model.teeth`."""
+    from .train import Train
+
+    if model.shaft_ratios is None:  # a gear pair: driving → driven
+        z1, z2 = model.teeth
+        return (_MeshTopology("mesh", int(z1), int(z2), Fraction(1), "driving", "driven"),)
+    train = model.case
+    names = [s.name for s in model.substructures[:model.n_shafts]]
+    if isinstance(train, Train) and [s.name for s in train.shafts] == names:
+        ms = [(train.gear(m.gear_a)[0], train.gear(m.gear_b)[0]) for m in train.meshes]
+        teeth = [(int(m.pair.teeth1), int(m.pair.teeth2)) for m in train.meshes]
+        ratio: list[Fraction | None] = [None] * len(names)
+        ratio[names.index(train.input_shaft)] = Fraction(1)
+        changed = True
+        while changed:  # through the meshes from the input shaft, exactly
+            changed = False
+            for (a, b), (za, zb) in zip(ms, teeth):
+                if ratio[a] is not None and ratio[b] is None:
+                    ratio[b], changed = -ratio[a] * Fraction(za, zb), True
+                elif ratio[b] is not None and ratio[a] is None:
+                    ratio[a], changed = -ratio[b] * Fraction(zb, za), True
+        if all(r is not None and math.isclose(float(r), f, rel_tol=1e-9)
+               for r, f in zip(ratio, model.shaft_ratios)):
+            return tuple(_MeshTopology(m.name, za, zb, ratio[a], names[a], names[b])
+                         for m, (a, b), (za, zb) in zip(train.meshes, ms, teeth))
+    # a model without its train: the ratios from the stored floats (checked to be rational)
+    out = []
+    for k, el in enumerate(model.meshes):
+        g = el.mesh.geometry
+        za, zb = round(float(g.z1)), round(float(g.z2))
+        r = model.mesh_speed_ratios[k] if model.mesh_speed_ratios else model.shaft_ratios[0]
+        nm = model.mesh_names[k] if model.mesh_names else f"mesh{k + 1}"
+        out.append(_MeshTopology(nm, za, zb, _exact(r, f"mesh_speed_ratios[{k}]"),
+                                 f"gear a of {nm}", f"gear b of {nm}"))
+    return tuple(out)
+
+
+def speed_orders(model: Gearbox) -> tuple[dict[str, Fraction], dict[str, Fraction]]:
+    """The exact excitation orders of `model` per input-shaft revolution, from the integer
+    tooth counts (docs/steady-state.md#periods).
+
+    **Returns:** `(shafts, meshes)`: shaft name → its spin per input revolution (signed,
+    a `fractions.Fraction`; `driving`, `driven` for a gear pair), and mesh name → its mesh
+    order (teeth per input revolution, `z_a |ρ_a|`; `mesh` for a gear pair).
     """
-    z1, z2 = model.teeth
-    gm = model.mesh.mesh
-    n = 1
-    if not (_is_zero(gm.error.runout1) and _is_zero(gm.backlash.runout1)):
-        n = math.lcm(n, z1)
-    if not (_is_zero(gm.error.runout2) and _is_zero(gm.backlash.runout2)):
-        n = math.lcm(n, z2)
+    top = _mesh_topology(model)
+    shafts: dict[str, Fraction] = {}
+    for t in top:
+        shafts.setdefault(t.shaft_a, t.ratio_a)
+        shafts.setdefault(t.shaft_b, -t.ratio_a * Fraction(t.z_a, t.z_b))
+    if model.shaft_ratios is not None:  # a train's order (every shaft is in some mesh)
+        order = [s.name for s in model.substructures[:model.n_shafts]]
+        shafts = {n: shafts[n] for n in order if n in shafts} | shafts
+    return shafts, {t.name: t.z_a * abs(t.ratio_a) for t in top}
+
+
+def _period_sources(model: Gearbox, maneuver: AbstractManeuver | None, where: str
+                    ) -> list[tuple[str, Fraction, bool]]:
+    """Each periodic excitation: (label, order per input revolution, is a runout)."""
+    out = []
+    for el, t in zip(model.meshes, _mesh_topology(model)):
+        gm = el.mesh
+        out.append((f"mesh {t.name} ({t.z_a} teeth at {t.ratio_a}x the input)",
+                    t.z_a * abs(t.ratio_a), False))
+        if not (_is_zero(gm.error.runout1) and _is_zero(gm.backlash.runout1)):
+            out.append((f"runout of shaft {t.shaft_a} ({t.z_a} teeth in mesh {t.name})",
+                        abs(t.ratio_a), True))
+        if not (_is_zero(gm.error.runout2) and _is_zero(gm.backlash.runout2)):
+            out.append((f"runout of shaft {t.shaft_b} ({t.z_b} teeth in mesh {t.name})",
+                        abs(t.ratio_a) * Fraction(t.z_a, t.z_b), True))
     if maneuver is not None and isinstance(maneuver, PeriodicLoad):
-        k = Fraction(float(maneuver.order)).limit_denominator(1000)
-        # load period = z1 / k mesh periods = z1 q / p; the smallest N with N p / (z1 q) whole
-        n = math.lcm(n, (z1 * k.denominator) // math.gcd(k.numerator, z1 * k.denominator))
-    return n
+        order = float(maneuver.order)
+        k = Fraction(order).limit_denominator(1000)
+        if not math.isclose(float(k), order, rel_tol=1e-9):
+            raise ValueError(
+                f"{where}: PeriodicLoad order={order!r} is not a ratio of small integers "
+                f"(denominator <= 1000), so the load has no common period with the mesh; "
+                f"round it (e.g. order={float(k)!r})")
+        out.append((f"PeriodicLoad order {k}", abs(k), False))
+    return out
+
+
+def _common_period(orders: Sequence[Fraction]) -> Fraction:
+    """The shortest common period, in input revolutions, of excitations of the given orders
+    (per input revolution): the least common multiple of the periods q/p of the orders p/q,
+    lcm(q)/gcd(p), exact in integers."""
+    num, den = 1, 0
+    for o in orders:
+        o = abs(Fraction(o))
+        num, den = math.lcm(num, o.denominator), math.gcd(den, o.numerator)
+    return Fraction(num, den)
+
+
+def _periods(model: Gearbox, maneuver: AbstractManeuver | None, where: str = "excitation_periods"):
+    """(the common period in first-mesh periods, the sources)."""
+    src = _period_sources(model, maneuver, where)
+    n = _common_period([o for _, o, _ in src]) * src[0][1]  # in periods of the first mesh
+    assert n.denominator == 1, n
+    return int(n), src
+
+
+def excitation_periods(model: Gearbox, maneuver: AbstractManeuver | None = None) -> int:
+    """The period of the excitation in periods of the (first) mesh (docs/steady-state.md#periods).
+
+    The shortest common period of every periodic excitation, exact in integers: each mesh
+    (mesh order $z_a|ρ_a|$ per input revolution, $ρ_a$ the spin of its gear a over the input
+    speed from the tooth counts), each runout (its shaft's order $|ρ|$), a
+    :class:`jaxgear.PeriodicLoad` of engine order $k = p/q$. For a gear pair: 1 without
+    runouts; a runout on shaft i adds the shaft period ($z_i$ mesh periods), both give
+    lcm($z_1$, $z_2$) (the hunting-tooth period); a load of order $p/q$ gives
+    $z_1q/\\gcd(p, z_1)$. Meshes that share a gear have the same mesh frequency; a compound
+    shaft gives commensurate ones (:func:`speed_orders`).
+    """
+    return _periods(model, maneuver)[0]
+
+
+def _mesh_step_factor(model: Gearbox) -> Fraction:
+    """The fastest mesh frequency over the first mesh's, at least 1 (the fixed steps are
+    counted per period of the fastest mesh)."""
+    if model.extra_meshes is None:
+        return Fraction(1)
+    _, meshes = speed_orders(model)
+    v = list(meshes.values())
+    return max(Fraction(1), max(v) / v[0])
 
 
 def _check_maneuver(maneuver: AbstractManeuver, where: str) -> None:
@@ -618,14 +756,17 @@ def _sample(model, maneuver, s, y0, period, n_samples, ode, steps=None):
         accel = jnp.zeros((n_samples, 6))
     else:
         accel = etadd @ s.Phi[np.asarray(model.measurement_dofs), :].T
-    md = np.asarray(model.mesh_dofs)
-    mesh_out = jax.vmap(model.mesh.outputs)(ts, q[:, md], qdot[:, md])
-    loads = jnp.stack([jax.vmap(b.load)(q, qdot, ts) for b in model.bearings], axis=1)
+    # every mesh (a gear train's in order; one dict each) and every bearing at the model's
+    # speed (model_bearings: a rolling bearing's cage follows it)
+    mesh_out = tuple(jax.vmap(el.outputs)(ts, q[:, np.asarray(d)], qdot[:, np.asarray(d)])
+                     for el, d in zip(model.meshes, model.meshes_dofs))
+    loads = jnp.stack([jax.vmap(b.load)(q, qdot, ts) for b in model_bearings(model)], axis=1)
     return ts, q, qdot, accel, mesh_out, loads
 
 
-def steady_metrics(mesh: dict, bearing_loads: Float[Array, "T nb 6"],
-                   accel: Float[Array, "T 6"]) -> dict[str, Float[Array, ""]]:
+def steady_metrics(mesh: dict | Sequence[dict], bearing_loads: Float[Array, "T nb 6"],
+                   accel: Float[Array, "T 6"], *, mesh_names: Sequence[str] = (),
+                   bearing_names: Sequence[str] = ()) -> dict[str, Float[Array, ""]]:
     r"""The speed-sweep metrics of one period of a steady state (docs/steady-state.md#outputs).
 
     Over equally spaced samples of one period: `dte_rms`, `dte_std` (m),
@@ -633,27 +774,50 @@ def steady_metrics(mesh: dict, bearing_loads: Float[Array, "T nb 6"],
     `mesh_force_normal_min` (N; ≈ 0 when the teeth separate), `bearing{i}_radial_mean` and
     `bearing{i}_radial_amp` = (max − min)/2 of the radial load (N) per bearing,
     `casing_accel_x_rms` (m/s²).
+
+    A gear train (`mesh`: one dict per mesh, `mesh_names` their names; `bearing_names`):
+    the names above are those of the first mesh and the numbered bearings, and each mesh
+    adds `mesh_<name>_dte_rms`, `mesh_<name>_dte_std`, `mesh_<name>_force_normal_mean`,
+    `mesh_<name>_force_normal_min`, `mesh_<name>_dynamic_factor`, each bearing
+    `bearing_<name>_radial_mean` and `bearing_<name>_radial_amp`.
     """
-    out = {}
-    dte = mesh["dte"]
-    out["dte_rms"] = jnp.sqrt(jnp.mean(dte**2))
-    out["dte_std"] = jnp.std(dte)
-    fn = mesh["force_normal"]
-    out["mesh_force_normal_mean"] = jnp.mean(fn)
-    out["mesh_force_normal_min"] = jnp.min(fn)
-    out["dynamic_factor"] = jnp.max(fn) / jnp.mean(fn)
+    meshes = (mesh,) if isinstance(mesh, dict) else tuple(mesh)
+
+    def one(m):
+        dte, fn = m["dte"], m["force_normal"]
+        return {"dte_rms": jnp.sqrt(jnp.mean(dte**2)), "dte_std": jnp.std(dte),
+                "mesh_force_normal_mean": jnp.mean(fn), "mesh_force_normal_min": jnp.min(fn),
+                "dynamic_factor": jnp.max(fn) / jnp.mean(fn)}
+
+    out = one(meshes[0])
     for i in range(bearing_loads.shape[1]):
         r = bearing_load_components(bearing_loads[:, i, :])["radial"]
         out[f"bearing{i + 1}_radial_mean"] = jnp.mean(r)
         out[f"bearing{i + 1}_radial_amp"] = 0.5 * (jnp.max(r) - jnp.min(r))
     out["casing_accel_x_rms"] = jnp.sqrt(jnp.mean(accel[:, 0] ** 2))
+    for name, m in zip(mesh_names, meshes):
+        for k, v in one(m).items():
+            out[f"mesh_{name}_{k.removeprefix('mesh_')}"] = v
+    for i, name in enumerate(bearing_names):
+        for k in ("radial_mean", "radial_amp"):
+            out[f"bearing_{name}_{k}"] = out[f"bearing{i + 1}_{k}"]
     return out
+
+
+def _metric_names(model: Gearbox) -> dict:
+    """The naming arguments of :func:`steady_metrics` for `model` (a gear train's meshes and
+    bearings by name; none for a gear pair)."""
+    if not model.mesh_names:
+        return {}
+    return {"mesh_names": tuple(model.mesh_names),
+            "bearing_names": tuple(b.name for b in model.bearings)}
 
 
 #: units of the :func:`steady_metrics` names (for tables); bearing names by prefix
 METRIC_UNITS = {"dte_rms": "m", "dte_std": "m", "mesh_force_normal_mean": "N",
                 "mesh_force_normal_min": "N", "dynamic_factor": "1", "casing_accel_x_rms": "m/s^2",
-                "radial_mean": "N", "radial_amp": "N"}
+                "radial_mean": "N", "radial_amp": "N", "force_normal_mean": "N",
+                "force_normal_min": "N"}
 
 
 class SteadyState(eqx.Module):
@@ -710,7 +874,8 @@ _H_OMEGA_MAX = 2.5
 
 
 def _steps(model, n_periods, steps_per_mesh_period):
-    """Equal steps per excitation period: `steps_per_mesh_period` per mesh period, doubled
+    """Equal steps per excitation period: `steps_per_mesh_period` per period of the fastest
+    mesh (the only mesh of a gear pair), doubled
     until h·ω_max ≤ _H_OMEGA_MAX (ω_max: the highest retained mode), so that the explicit
     method stays stable at low speed (few compilations over a sweep)."""
     if steps_per_mesh_period is None:
@@ -720,10 +885,11 @@ def _steps(model, n_periods, steps_per_mesh_period):
         f_m = float(model.mesh.mesh.f_m)
     except (TypeError, jax.errors.ConcretizationTypeError):
         w_max, f_m = 0.0, model.f_mesh
+    fac = _mesh_step_factor(model)  # per period of the fastest mesh (a train's)
     n = steps_per_mesh_period
-    while w_max / (f_m * n) > _H_OMEGA_MAX:
+    while w_max / (f_m * float(fac) * n) > _H_OMEGA_MAX:
         n *= 2
-    return n * n_periods
+    return int(n * n_periods * fac)
 
 
 def _ode(period, n_periods, st: _Settings):
@@ -770,13 +936,7 @@ def _settings(model, maneuver, runouts, max_periods, samples_per_mesh_period, rt
     _check_maneuver(maneuver, where)
     if runouts == "drop":
         model = without_runouts(model)
-    n = excitation_periods(model, maneuver)
-    if n > max_periods:
-        raise ValueError(
-            f"{where}: the excitation repeats only after {n} mesh periods (runouts on both "
-            f"shafts, {model.teeth[0]}/{model.teeth[1]} teeth: the hunting-tooth period), more "
-            f"than max_periods={max_periods}; pass runouts='drop' for the mesh-periodic "
-            "steady state without runouts (docs/steady-state.md#periods) or raise max_periods")
+    n = _check_period(model, maneuver, max_periods, where)
     for name, v in (("rtol", rtol), ("atol", atol), ("ode_rtol", ode_rtol),
                     ("ode_atol", ode_atol)):
         if not (math.isfinite(v) and v > 0):
@@ -793,6 +953,47 @@ def _settings(model, maneuver, runouts, max_periods, samples_per_mesh_period, rt
     return model, _Settings(n, samples_per_mesh_period, rtol, atol, ode_rtol, ode_atol,
                             int(newton_steps), int(max_steps), method,
                             _steps(model, n, steps_per_mesh_period))
+
+
+def _check_period(model, maneuver, max_periods, where) -> int:
+    """The common period in mesh periods (:func:`excitation_periods`), or a one-line error
+    when it is longer than `max_periods`, with its length and a way out."""
+    if isinstance(max_periods, bool) or not isinstance(max_periods, int | np.integer) \
+            or max_periods < 1:
+        raise ValueError(f"{where}: max_periods={max_periods!r} must be an integer >= 1")
+    n, src = _periods(model, maneuver, where)
+    if n <= max_periods:
+        return n
+    try:
+        t_ms = f"{n / float(model.mesh.mesh.f_m) * 1e3:.4g} ms"
+    except (TypeError, jax.errors.ConcretizationTypeError):
+        t_ms = f"{n / model.f_mesh * 1e3:.4g} ms at the built speed"
+    runouts = [lab for lab, _, r in src if r]
+    n_dry = int(_common_period([o for _, o, r in src if not r]) * src[0][1])
+    if runouts and n_dry <= max_periods:
+        why = (f"the common period of the meshes and the {' and the '.join(runouts)}"
+               + (": the hunting-tooth period" if len(runouts) > 1 else ""))
+        way = (f"raise max_periods to {n} (the cost grows in proportion), or pass "
+               "runouts='drop' for the steady state without runouts, periodic over "
+               f"{n_dry} mesh period{'s' if n_dry > 1 else ''}")
+    else:
+        why = "the common period of " + ", ".join(lab for lab, _, r in src if not r)
+        way = (f"raise max_periods to {n} (the cost grows in proportion), or choose tooth "
+               "counts with larger common factors")
+    raise ValueError(f"{where}: the excitation repeats only after {n} mesh periods ({t_ms}; "
+                     f"{why}), more than max_periods={max_periods}; {way} "
+                     "(docs/steady-state.md#periods)")
+
+
+def _mesh_frequencies(model) -> tuple[float, ...]:
+    """Every mesh's frequency at the model's current speed, Hz (a gear train's; `()` for a
+    gear pair): the built ones scaled when the speed is traced."""
+    if not model.mesh_names:
+        return ()
+    try:
+        return tuple(float(el.mesh.f_m) for el in model.meshes)
+    except (TypeError, jax.errors.ConcretizationTypeError):
+        return tuple(model.mesh_frequencies)
 
 
 def _initial_guess(model, guess):
@@ -876,13 +1077,15 @@ def steady_state(
     code = RESULTS.where(orbit.converged, RESULTS.successful, RESULTS.internal_error)
     resp = Response(ts=ts, q=q, qdot=qdot, q_static=s.q_s, accel_measurement=accel,
                     input_disp=q[:, np.asarray(ni)], output_disp=q[:, np.asarray(no)],
-                    bearing_loads=loads, mesh=mesh_out, result=code,
+                    bearing_loads=loads, mesh=mesh_out[0], result=code,
                     num_steps=orbit.newton_steps, f_mesh=f_m, f_shaft1=f1,
-                    f_shaft2=f1 * z1 / z2)
+                    f_shaft2=f1 * z1 / z2, extra_meshes=mesh_out[1:] or None,
+                    mesh_names=model.mesh_names, mesh_frequencies=_mesh_frequencies(model))
     m = model.n_modes
     q0 = s.q_s + s.Phi @ (orbit.y0[:m] * _Q_SCALE)
     qd0 = s.Phi @ (orbit.y0[m:] * _Q_SCALE * s.w_ref)
-    return SteadyState(orbit=orbit, response=resp, metrics=steady_metrics(mesh_out, loads, accel),
+    return SteadyState(orbit=orbit, response=resp,
+                       metrics=steady_metrics(mesh_out, loads, accel, **_metric_names(model)),
                        period=period, initial_state=(q0, qd0), n_mesh_periods=st.n_periods)
 
 
@@ -960,7 +1163,7 @@ def _sweep_point(model, maneuver, y_guess, J0, have_J0, st: _Settings):
     n_s = st.samples_per_mesh_period * st.n_periods
     _, _, _, accel, mesh_out, loads = _sample(model, maneuver, s, orbit.y0, period, n_s, ode,
                                               st.steps)
-    return orbit, steady_metrics(mesh_out, loads, accel), s.valid
+    return orbit, steady_metrics(mesh_out, loads, accel, **_metric_names(model)), s.valid
 
 
 _settle_jit = eqx.filter_jit(_settle)
@@ -1102,10 +1305,11 @@ def _steps_at(model, st: _Settings, f_m: float, steps_per_mesh_period):
     if steps_per_mesh_period is None:
         return None
     w_max = float(jnp.max(model.basis_omega))
+    fac = _mesh_step_factor(model)
     n = steps_per_mesh_period
-    while w_max / (f_m * n) > _H_OMEGA_MAX:
+    while w_max / (f_m * float(fac) * n) > _H_OMEGA_MAX:
         n *= 2
-    return n * st.n_periods
+    return int(n * st.n_periods * fac)
 
 
 def sweep_figure(sweeps: Sequence[SpeedSweep], *, title: str = ""):
