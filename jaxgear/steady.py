@@ -584,6 +584,8 @@ class _MeshTopology:
     ratio_a: Fraction
     shaft_a: str
     shaft_b: str
+    gear_a: str = ""
+    gear_b: str = ""
 
 
 def _exact(r: float, what: str) -> Fraction:
@@ -621,7 +623,8 @@ def _mesh_topology(model: Gearbox) -> tuple[_MeshTopology, ...]:
                     ratio[a], changed = -ratio[b] * Fraction(zb, za), True
         if all(r is not None and math.isclose(float(r), f, rel_tol=1e-9)
                for r, f in zip(ratio, model.shaft_ratios)):
-            return tuple(_MeshTopology(m.name, za, zb, ratio[a], names[a], names[b])
+            return tuple(_MeshTopology(m.name, za, zb, ratio[a], names[a], names[b], m.gear_a,
+                                       m.gear_b)
                          for m, (a, b), (za, zb) in zip(train.meshes, ms, teeth))
     # a model without its train: the ratios from the stored floats (checked to be rational)
     out = []
@@ -658,16 +661,23 @@ def _period_sources(model: Gearbox, maneuver: AbstractManeuver | None, where: st
                     ) -> list[tuple[str, Fraction, bool]]:
     """Each periodic excitation: (label, order per input revolution, is a runout)."""
     out = []
+    pair = not model.mesh_names
+
+    def gear(t, side):
+        z, sh, g = (t.z_a, t.shaft_a, t.gear_a) if side == 1 else (t.z_b, t.shaft_b, t.gear_b)
+        if pair:
+            return f"the runout of the {sh} gear ({z} teeth)"
+        return f"the runout of gear {g or sh} on shaft {sh} ({z} teeth)"
+
     for el, t in zip(model.meshes, _mesh_topology(model)):
         gm = el.mesh
-        out.append((f"mesh {t.name} ({t.z_a} teeth at {t.ratio_a}x the input)",
+        out.append(("the mesh" if pair else
+                    f"mesh {t.name} ({t.z_a} teeth at {t.ratio_a}x the input speed)",
                     t.z_a * abs(t.ratio_a), False))
         if not (_is_zero(gm.error.runout1) and _is_zero(gm.backlash.runout1)):
-            out.append((f"runout of shaft {t.shaft_a} ({t.z_a} teeth in mesh {t.name})",
-                        abs(t.ratio_a), True))
+            out.append((gear(t, 1), abs(t.ratio_a), True))
         if not (_is_zero(gm.error.runout2) and _is_zero(gm.backlash.runout2)):
-            out.append((f"runout of shaft {t.shaft_b} ({t.z_b} teeth in mesh {t.name})",
-                        abs(t.ratio_a) * Fraction(t.z_a, t.z_b), True))
+            out.append((gear(t, 2), abs(t.ratio_a) * Fraction(t.z_a, t.z_b), True))
     if maneuver is not None and isinstance(maneuver, PeriodicLoad):
         order = float(maneuver.order)
         k = Fraction(order).limit_denominator(1000)
@@ -971,7 +981,8 @@ def _check_period(model, maneuver, max_periods, where) -> int:
     runouts = [lab for lab, _, r in src if r]
     n_dry = int(_common_period([o for _, o, r in src if not r]) * src[0][1])
     if runouts and n_dry <= max_periods:
-        why = (f"the common period of the meshes and the {' and the '.join(runouts)}"
+        why = (f"the common period of the mesh{'es' if len(src) - len(runouts) > 1 else ''} "
+               f"and {' and '.join(runouts)}"
                + (": the hunting-tooth period" if len(runouts) > 1 else ""))
         way = (f"raise max_periods to {n} (the cost grows in proportion), or pass "
                "runouts='drop' for the steady state without runouts, periodic over "

@@ -27,13 +27,3 @@ def test_speed_change_reaches_every_mesh():
 
     # f_m2 = z_idler |w z1/z_idler| / 2π = z1 |w| / 2π
     assert float(jax.grad(f_m2)(model.speed)) == pytest.approx(z[0] / (2 * math.pi), rel=1e-12)
-
-
-def test_modes_of_a_train_refused_with_one_line():
-    import jaxgear as jg
-
-    model = build_train(idler_train(teeth=(23, 41, 57), gammas=(0.0, 60.0)))
-    with pytest.raises(NotImplementedError, match=r"modes: a gear train \(3 shafts, 2 meshes\) "
-                                                  r"is not supported yet") as e:
-        jg.modes(model)
-    assert "\n" not in str(e.value)

@@ -1,0 +1,194 @@
+"""The common period of the steady state (docs/steady-state.md#periods): exact from the integer
+tooth counts (meshes of an idler train, a compound two-stage train, runouts, a periodic
+load), by hand; one-line refusals above `max_periods` naming the length and a way out; and
+(slow) steady states of trains and of a gear pair with runouts against long time
+integrations."""
+
+import dataclasses
+import math
+from fractions import Fraction
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from _train_fixtures import idler_train, two_stage_train
+
+import jaxgear as jg
+from jaxgear import build_train
+from jaxgear.steady import _common_period, excitation_periods, speed_orders, without_runouts
+
+IDLER = (23, 41, 57)
+STAGES = (20, 40, 25, 50)  # counter shaft at 1/2, stage 2 mesh order 25/2: 8 stage-1 periods
+
+
+def with_runouts(model, which, e=5e-6):
+    """`model` with TE and backlash runouts `e` on the gears `which`: (mesh index, 1 | 2)."""
+    for k, side in which:
+        def get(m, k=k):
+            return m.mesh.mesh if k == 0 else m.extra_meshes[k - 1].mesh
+
+        def pick(m, get=get, side=side):
+            g = get(m)
+            return (getattr(g.error, f"runout{side}"), getattr(g.backlash, f"runout{side}"))
+
+        model = eqx.tree_at(pick, model, (jnp.asarray(e), jnp.asarray(0.1 * e)))
+    return model
+
+
+@pytest.fixture(scope="module")
+def idler():
+    return build_train(idler_train(teeth=IDLER))
+
+
+@pytest.fixture(scope="module")
+def two_stage():
+    return build_train(two_stage_train(teeth=STAGES))
+
+
+def test_common_period_arithmetic():
+    # periods q/p of the orders p/q: lcm(q)/gcd(p) input revolutions
+    assert _common_period([Fraction(23), Fraction(575, 57)]) == Fraction(57, 23)
+    assert _common_period([Fraction(20), Fraction(25, 2)]) == Fraction(2, 5)
+    assert _common_period([Fraction(20), Fraction(1), Fraction(1, 2)]) == 2
+
+
+def test_idler_train_period_by_hand(idler):
+    z1, zi, z3 = IDLER
+    _, meshes = speed_orders(idler)
+    assert meshes == {"m1": z1, "m2": z1}  # the meshes of one idler: one mesh frequency
+    assert excitation_periods(idler) == 1
+    # a runout on a gear of z teeth repeats every z mesh periods (one turn of that gear)
+    assert excitation_periods(with_runouts(idler, [(0, 1)])) == z1
+    assert excitation_periods(with_runouts(idler, [(1, 1)])) == zi  # the idler, via mesh 2
+    full = with_runouts(idler, [(0, 1), (0, 2), (1, 2)])
+    assert excitation_periods(full) == math.lcm(z1, zi, z3) == z1 * zi * z3
+    assert excitation_periods(without_runouts(full)) == 1  # every mesh's runouts dropped
+    # a periodic input torque of order k = p/q: z1 q / gcd(p, z1) mesh periods
+    man = jg.PeriodicLoad(jg.LevelFlight(), 10.0, order=3.5)
+    assert excitation_periods(idler, man) == z1 * 2 // math.gcd(7, z1)
+
+
+def test_compound_train_period_by_hand(two_stage):
+    z1, z2, z3, z4 = STAGES
+    shafts, meshes = speed_orders(two_stage)
+    assert shafts == {"input": 1, "counter": Fraction(-z1, z2), "output": Fraction(z1 * z3,
+                                                                                    z2 * z4)}
+    assert meshes == {"stage1": z1, "stage2": Fraction(z1 * z3, z2)}
+    assert [float(v) for v in meshes.values()] == pytest.approx(
+        [f / two_stage.mesh_frequencies[0] * z1 for f in two_stage.mesh_frequencies])
+    # stage 2's mesh period is 8/5 of stage 1's: 8 stage-1 (5 stage-2) mesh periods
+    assert excitation_periods(two_stage) == 8
+    # the output turns once per 4 input turns = 80 stage-1 mesh periods
+    assert excitation_periods(with_runouts(two_stage, [(1, 2)])) == 80
+    # the counter shaft once per 2 input turns = 40, a multiple of 8
+    assert excitation_periods(with_runouts(two_stage, [(0, 2)])) == 40
+    # 64 steps per period of the faster stage-1 mesh: 8 * 64 over the common period
+    from jaxgear.steady import _steps
+
+    assert _steps(two_stage, 8, 64) in (8 * 64, 16 * 64, 32 * 64)
+
+
+def test_periods_above_the_cap_refused_in_one_line(idler, two_stage):
+    full = with_runouts(idler, [(0, 1), (0, 2), (1, 2)])
+    with pytest.raises(ValueError, match=r"steady_state: the excitation repeats only after "
+                       r"53751 mesh periods \(\d.* ms; .*hunting-tooth period\), more than "
+                       r"max_periods=64; raise max_periods to 53751 .*runouts='drop'") as e:
+        jg.steady_state(full)
+    assert "\n" not in str(e.value)
+    with pytest.raises(ValueError, match=r"repeats only after 80 mesh periods .*max_periods=40"
+                       r".*runouts='drop' for the steady state without runouts, periodic over "
+                       r"8 mesh periods"):
+        jg.speed_sweep(with_runouts(two_stage, [(1, 2)]), [3000.0], max_periods=40)
+    # no runouts: the meshes themselves; dropping runouts would not help, so it is not offered
+    with pytest.raises(ValueError, match=r"after 8 mesh periods .*common period of mesh stage1"
+                       r".*raise max_periods to 8 .*tooth counts") as e:
+        jg.steady_state(two_stage, max_periods=4)
+    assert "runouts='drop'" not in str(e.value)
+    with pytest.raises(ValueError, match="max_periods=0 must be an integer >= 1"):
+        jg.steady_state(idler, max_periods=0)
+    with pytest.raises(ValueError, match=r"PeriodicLoad order=3.14159.* is not a ratio of small "
+                       r"integers"):
+        jg.steady_state(idler, jg.PeriodicLoad(jg.LevelFlight(), 10.0, order=math.pi))
+
+
+# ------------------------------------------------------------------------ slow: against time
+
+
+def _tight():
+    import diffrax as dfx
+
+    return {"stepsize_controller": dfx.PIDController(rtol=1e-9, atol=1e-9, pcoeff=0.3,
+                                                     icoeff=0.4)}
+
+
+def _compare(model, ss, transient_s, keys):
+    """The steady state against a time integration over the same phases (a whole number of
+    common periods of transient), to 1e-4 relative on the summary `keys` and the loads."""
+    n = ss.n_mesh_periods
+    f_m = float(model.mesh.mesh.f_m)
+    k = max(1, round(transient_s * f_m / n))
+    res = jg.simulate(model, jg.LevelFlight(), transient=k * n / f_m, duration=n / f_m,
+                      sample_rate=ss.response.ts.shape[0] * f_m / n, max_steps=4_000_000,
+                      **_tight())
+    a, b = jg.summarize(ss.response, model=model), jg.summarize(res, model=model)
+    for key in keys:
+        assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-4), key
+    L1, L2 = np.asarray(ss.response.bearing_loads), np.asarray(res.bearing_loads)
+    assert L1.shape == L2.shape
+    assert np.max(np.abs(L1 - L2)) < 1e-4 * np.max(np.abs(L2))
+    return a, b
+
+
+def _with_te(train_fn, **kw):
+    """A train whose meshes have a mesh-order transmission error (the excitation)."""
+    t = train_fn(**kw)
+    meshes = tuple(dataclasses.replace(m, pair=dataclasses.replace(
+        m.pair, te_amplitudes=(4e-6, 1e-6), te_phases=(0.0, 0.5))) for m in t.meshes)
+    return dataclasses.replace(t, meshes=meshes)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("which", ["idler", "two_stage"])
+def test_train_steady_state_equals_a_long_time_integration(which):
+    if which == "idler":
+        model = build_train(_with_te(idler_train, teeth=IDLER))
+        names, n_expected = ("m1", "m2"), 1
+    else:
+        model = build_train(_with_te(two_stage_train, teeth=STAGES))
+        names, n_expected = ("stage1", "stage2"), 8
+    ss = jg.steady_state(model)
+    assert bool(ss.converged) and bool(ss.stable) and ss.n_mesh_periods == n_expected
+    keys = ["dte_rms", *(f"mesh_{m}_dte_rms" for m in names),
+            *(f"mesh_{m}_dte_std" for m in names),
+            *(f"bearing_{b.name}_radial_mean" for b in model.bearings),
+            *(f"bearing_{b.name}_radial_p2p" for b in model.bearings)]
+    _compare(model, ss, 0.8, keys)
+    for m in names:  # the metrics name every mesh and bearing
+        assert float(ss.metrics[f"mesh_{m}_dte_rms"]) > 0
+    assert set(ss.metrics) >= {f"bearing_{b.name}_radial_amp" for b in model.bearings}
+
+
+@pytest.mark.slow
+def test_gear_pair_with_runouts_over_the_hunting_tooth_period():
+    """A 20/40 pair with runouts on both gears: the common period is lcm(20, 40) = 40 mesh
+    periods (two pinion turns, one wheel turn; 800 for coprime 20/41-like counts), shot over
+    directly and compared with a long time integration."""
+    case = jg.cases.centrifuge_rig_linear()
+    gp = dataclasses.replace(case.gear_pair, teeth1=20, teeth2=40, center_distance=0.0,
+                             stiffness_model="iso6336", runout1=6e-6, runout2=4e-6)
+    case = dataclasses.replace(case, casing=jg.RigidCasing(), gear_pair=gp)
+    model = jg.build(case)
+    assert excitation_periods(model) == 40
+    ss = jg.steady_state(model)
+    assert bool(ss.converged) and ss.n_mesh_periods == 40
+    _compare(model, ss, 0.8, ["dte_rms", "dte_std", "bearing1_radial_mean",
+                               "bearing1_radial_p2p", "bearing3_radial_p2p"])
+    # the runouts are there: the DTE carries the pinion's once-per-turn line (20 periods)
+    dte = np.asarray(ss.response.mesh["dte"])
+    spec = np.abs(np.fft.rfft(dte - dte.mean()))
+    assert spec[2] > 0.05 * spec.max()  # bin 2 of a 40-period window: the pinion's order
+    drop = jg.steady_state(model, runouts="drop")
+    assert drop.n_mesh_periods == 1
+    assert abs(float(drop.metrics["dte_std"]) - float(ss.metrics["dte_std"])) > 1e-3 * float(
+        ss.metrics["dte_std"])
