@@ -998,7 +998,7 @@ def _check_period(model, maneuver, max_periods, where) -> int:
 
 def _mesh_frequencies(model) -> tuple[float, ...]:
     """Every mesh's frequency at the model's current speed, Hz (a gear train's; `()` for a
-    gear pair): the built ones scaled when the speed is traced."""
+    gear pair; the built ones when the speed is traced)."""
     if not model.mesh_names:
         return ()
     try:

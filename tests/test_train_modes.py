@@ -156,3 +156,31 @@ def test_train_order_lines_by_hand(idler):
     assert list(ds["order"].values) == list(o)
     for name, j, r, f in cd.crossings:
         assert f == pytest.approx(cd.orders[name] * r)
+
+
+@pytest.mark.slow
+def test_cli_modes_on_the_builtin_accessory_train(tmp_path):
+    import csv
+
+    import xarray as xr
+
+    from jaxgear.cli import main
+
+    out = tmp_path / "m"
+    assert main(["modes", "accessory_train", "--max-frequency", "2500", "--campbell",
+                 "500:3000:1250", "--out", str(out), "--quiet"]) == 0
+    assert {"modes.csv", "modes.nc", "campbell.nc", "campbell.png", "mode_energy.png"} <= {
+        p.name for p in out.iterdir()}
+    with open(out / "modes.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    head = rows[0]
+    assert {"whirl_shaft", "whirl_input", "whirl_idler", "whirl_pad", "strain_mesh:input_idler",
+            "strain_mesh:idler_pad", "strain_bearing:idler_front"} <= set(head)
+    strain = [i for i, h in enumerate(head) if h.startswith("strain_") and h != "strain_dominant"]
+    for r in rows[2:]:
+        assert sum(float(r[i]) for i in strain) == pytest.approx(1.0, abs=1e-9)
+    with xr.open_dataset(out / "campbell.nc", engine="h5netcdf") as ds:
+        names = list(ds["order"].values)
+    # input, idler and pad shaft lines and one line for both meshes (they share the idler)
+    assert {"1x input shaft", "1x idler shaft", "1x pad shaft",
+            "1x mesh input_idler,idler_pad"} <= set(names)
