@@ -367,7 +367,9 @@ def modes(
         speed = float(speed)
         if not (math.isfinite(speed) and speed > 0.0):
             raise ValueError(f"modes: speed={speed!r} rad/s must be finite and > 0")
-        model = eqx.tree_at(lambda m: m.speed, model, jnp.asarray(speed))
+    # the speed as a float64 array leaf either way: one compiled linearisation for all speeds
+    speed = float(model.speed) if speed is None else speed
+    model = eqx.tree_at(lambda m: m.speed, model, jnp.asarray(speed, dtype=float))
     if max_frequency is not None and not (max_frequency > 0):
         raise ValueError(f"modes: max_frequency={max_frequency!r} Hz must be > 0")
     maneuver = LevelFlight() if maneuver is None else maneuver
@@ -468,8 +470,11 @@ def order_lines(model: Gearbox, mesh_harmonics: int = 2) -> dict[str, float]:
         for h in range(1, mesh_harmonics + 1):
             orders[f"{h}x mesh"] = h * z1 / 60.0
         return orders
-    shafts, meshes = speed_orders(model)
+    return _train_order_lines(*speed_orders(model), mesh_harmonics)
 
+
+def _train_order_lines(shafts, meshes, mesh_harmonics: int) -> dict[str, float]:
+    """:func:`order_lines` of a train from its exact shaft and mesh orders (speed_orders)."""
     def grouped(d):
         out: dict = {}
         for name, o in d.items():

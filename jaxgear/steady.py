@@ -597,10 +597,33 @@ def _exact(r: float, what: str) -> Fraction:
     return x
 
 
+def _train_topology(train) -> tuple[_MeshTopology, ...] | None:
+    """Every mesh of the :class:`jaxgear.Train` `train` with the exact spin of its gear a per
+    input revolution, through the meshes from the input shaft (None if a shaft is not
+    reached)."""
+    names = [s.name for s in train.shafts]
+    ms = [(train.gear(m.gear_a)[0], train.gear(m.gear_b)[0]) for m in train.meshes]
+    teeth = [(int(m.pair.teeth1), int(m.pair.teeth2)) for m in train.meshes]
+    ratio: list[Fraction | None] = [None] * len(names)
+    ratio[names.index(train.input_shaft)] = Fraction(1)
+    changed = True
+    while changed:  # through the meshes from the input shaft, exactly
+        changed = False
+        for (a, b), (za, zb) in zip(ms, teeth):
+            if ratio[a] is not None and ratio[b] is None:
+                ratio[b], changed = -ratio[a] * Fraction(za, zb), True
+            elif ratio[b] is not None and ratio[a] is None:
+                ratio[a], changed = -ratio[b] * Fraction(zb, za), True
+    if any(r is None for r in ratio):
+        return None
+    return tuple(_MeshTopology(m.name, za, zb, ratio[a], names[a], names[b], m.gear_a, m.gear_b)
+                 for m, (a, b), (za, zb) in zip(train.meshes, ms, teeth))
+
+
 def _mesh_topology(model: Gearbox) -> tuple[_MeshTopology, ...]:
     """Every mesh of `model` with exact speed ratios from the integer tooth counts: a gear
-    train's from its :class:`jaxgear.Train` (through the meshes from the input shaft), a gear
-    pair's from `model.teeth`."""
+    train's from its :class:`jaxgear.Train` (:func:`_train_topology`), a gear pair's from
+    `model.teeth`."""
     from .train import Train
 
     if model.shaft_ratios is None:  # a gear pair: driving → driven
@@ -609,23 +632,12 @@ def _mesh_topology(model: Gearbox) -> tuple[_MeshTopology, ...]:
     train = model.case
     names = [s.name for s in model.substructures[:model.n_shafts]]
     if isinstance(train, Train) and [s.name for s in train.shafts] == names:
-        ms = [(train.gear(m.gear_a)[0], train.gear(m.gear_b)[0]) for m in train.meshes]
-        teeth = [(int(m.pair.teeth1), int(m.pair.teeth2)) for m in train.meshes]
-        ratio: list[Fraction | None] = [None] * len(names)
-        ratio[names.index(train.input_shaft)] = Fraction(1)
-        changed = True
-        while changed:  # through the meshes from the input shaft, exactly
-            changed = False
-            for (a, b), (za, zb) in zip(ms, teeth):
-                if ratio[a] is not None and ratio[b] is None:
-                    ratio[b], changed = -ratio[a] * Fraction(za, zb), True
-                elif ratio[b] is not None and ratio[a] is None:
-                    ratio[a], changed = -ratio[b] * Fraction(zb, za), True
-        if all(r is not None and math.isclose(float(r), f, rel_tol=1e-9)
-               for r, f in zip(ratio, model.shaft_ratios)):
-            return tuple(_MeshTopology(m.name, za, zb, ratio[a], names[a], names[b], m.gear_a,
-                                       m.gear_b)
-                         for m, (a, b), (za, zb) in zip(train.meshes, ms, teeth))
+        top = _train_topology(train)
+        spins = {t.shaft_a: t.ratio_a for t in top or ()} | {
+            t.shaft_b: -t.ratio_a * Fraction(t.z_a, t.z_b) for t in top or ()}
+        if top is not None and all(math.isclose(float(spins[n]), f, rel_tol=1e-9)
+                                   for n, f in zip(names, model.shaft_ratios)):
+            return top
     # a model without its train: the ratios from the stored floats (checked to be rational)
     out = []
     for k, el in enumerate(model.meshes):
@@ -638,45 +650,47 @@ def _mesh_topology(model: Gearbox) -> tuple[_MeshTopology, ...]:
     return tuple(out)
 
 
+def _orders(top: Sequence[_MeshTopology], shaft_order: Sequence[str] = ()):
+    """(shaft name → signed spin, mesh name → mesh order), per input revolution."""
+    shafts: dict[str, Fraction] = {}
+    for t in top:
+        shafts.setdefault(t.shaft_a, t.ratio_a)
+        shafts.setdefault(t.shaft_b, -t.ratio_a * Fraction(t.z_a, t.z_b))
+    shafts = {n: shafts[n] for n in shaft_order if n in shafts} | shafts
+    return shafts, {t.name: t.z_a * abs(t.ratio_a) for t in top}
+
+
 def speed_orders(model: Gearbox) -> tuple[dict[str, Fraction], dict[str, Fraction]]:
     """The exact excitation orders of `model` per input-shaft revolution, from the integer
     tooth counts (docs/steady-state.md#periods).
 
     **Returns:** `(shafts, meshes)`: shaft name → its spin per input revolution (signed,
-    a `fractions.Fraction`; `driving`, `driven` for a gear pair), and mesh name → its mesh
-    order (teeth per input revolution, `z_a |ρ_a|`; `mesh` for a gear pair).
+    a `fractions.Fraction`; `driving`, `driven` for a gear pair; a train's shafts in its
+    order), and mesh name → its mesh order (teeth per input revolution, `z_a |ρ_a|`; `mesh`
+    for a gear pair).
     """
-    top = _mesh_topology(model)
-    shafts: dict[str, Fraction] = {}
-    for t in top:
-        shafts.setdefault(t.shaft_a, t.ratio_a)
-        shafts.setdefault(t.shaft_b, -t.ratio_a * Fraction(t.z_a, t.z_b))
-    if model.shaft_ratios is not None:  # a train's order (every shaft is in some mesh)
-        order = [s.name for s in model.substructures[:model.n_shafts]]
-        shafts = {n: shafts[n] for n in order if n in shafts} | shafts
-    return shafts, {t.name: t.z_a * abs(t.ratio_a) for t in top}
+    order = [s.name for s in model.substructures[:model.n_shafts]]
+    return _orders(_mesh_topology(model), order if model.shaft_ratios is not None else ())
 
 
-def _period_sources(model: Gearbox, maneuver: AbstractManeuver | None, where: str
-                    ) -> list[tuple[str, Fraction, bool]]:
-    """Each periodic excitation: (label, order per input revolution, is a runout)."""
-    out = []
-    pair = not model.mesh_names
-
+def _sources(top: Sequence[_MeshTopology], runouts: Sequence[tuple[bool, bool]], pair: bool,
+             maneuver: AbstractManeuver | None, where: str) -> list[tuple[str, Fraction, bool]]:
+    """Each periodic excitation: (label, order per input revolution, is a runout), from the
+    meshes `top`, whether each mesh has a runout on gear a / gear b, and the maneuver."""
     def gear(t, side):
         z, sh, g = (t.z_a, t.shaft_a, t.gear_a) if side == 1 else (t.z_b, t.shaft_b, t.gear_b)
         if pair:
             return f"the runout of the {sh} gear ({z} teeth)"
         return f"the runout of gear {g or sh} on shaft {sh} ({z} teeth)"
 
-    for el, t in zip(model.meshes, _mesh_topology(model)):
-        gm = el.mesh
+    out = []
+    for t, (r1, r2) in zip(top, runouts):
         out.append(("the mesh" if pair else
                     f"mesh {t.name} ({t.z_a} teeth at {t.ratio_a}x the input speed)",
                     t.z_a * abs(t.ratio_a), False))
-        if not (_is_zero(gm.error.runout1) and _is_zero(gm.backlash.runout1)):
+        if r1:
             out.append((gear(t, 1), abs(t.ratio_a), True))
-        if not (_is_zero(gm.error.runout2) and _is_zero(gm.backlash.runout2)):
+        if r2:
             out.append((gear(t, 2), abs(t.ratio_a) * Fraction(t.z_a, t.z_b), True))
     if maneuver is not None and isinstance(maneuver, PeriodicLoad):
         order = float(maneuver.order)
@@ -690,6 +704,15 @@ def _period_sources(model: Gearbox, maneuver: AbstractManeuver | None, where: st
     return out
 
 
+def _period_sources(model: Gearbox, maneuver: AbstractManeuver | None, where: str
+                    ) -> list[tuple[str, Fraction, bool]]:
+    """:func:`_sources` of `model` (its meshes' runouts: those not exactly zero)."""
+    flags = [(not (_is_zero(el.mesh.error.runout1) and _is_zero(el.mesh.backlash.runout1)),
+              not (_is_zero(el.mesh.error.runout2) and _is_zero(el.mesh.backlash.runout2)))
+             for el in model.meshes]
+    return _sources(_mesh_topology(model), flags, not model.mesh_names, maneuver, where)
+
+
 def _common_period(orders: Sequence[Fraction]) -> Fraction:
     """The shortest common period, in input revolutions, of excitations of the given orders
     (per input revolution): the least common multiple of the periods q/p of the orders p/q,
@@ -701,12 +724,17 @@ def _common_period(orders: Sequence[Fraction]) -> Fraction:
     return Fraction(num, den)
 
 
+def _in_mesh_periods(src) -> int:
+    """The common period of the sources in periods of the first (a mesh)."""
+    n = _common_period([o for _, o, _ in src]) * src[0][1]
+    assert n.denominator == 1, n
+    return int(n)
+
+
 def _periods(model: Gearbox, maneuver: AbstractManeuver | None, where: str = "excitation_periods"):
     """(the common period in first-mesh periods, the sources)."""
     src = _period_sources(model, maneuver, where)
-    n = _common_period([o for _, o, _ in src]) * src[0][1]  # in periods of the first mesh
-    assert n.denominator == 1, n
-    return int(n), src
+    return _in_mesh_periods(src), src
 
 
 def excitation_periods(model: Gearbox, maneuver: AbstractManeuver | None = None) -> int:
@@ -724,14 +752,17 @@ def excitation_periods(model: Gearbox, maneuver: AbstractManeuver | None = None)
     return _periods(model, maneuver)[0]
 
 
+def _step_factor(meshes: dict[str, Fraction]) -> Fraction:
+    v = list(meshes.values())
+    return max(Fraction(1), max(v) / v[0])
+
+
 def _mesh_step_factor(model: Gearbox) -> Fraction:
     """The fastest mesh frequency over the first mesh's, at least 1 (the fixed steps are
     counted per period of the fastest mesh)."""
     if model.extra_meshes is None:
         return Fraction(1)
-    _, meshes = speed_orders(model)
-    v = list(meshes.values())
-    return max(Fraction(1), max(v) / v[0])
+    return _step_factor(speed_orders(model)[1])
 
 
 def _check_maneuver(maneuver: AbstractManeuver, where: str) -> None:
@@ -968,9 +999,7 @@ def _settings(model, maneuver, runouts, max_periods, samples_per_mesh_period, rt
 def _check_period(model, maneuver, max_periods, where) -> int:
     """The common period in mesh periods (:func:`excitation_periods`), or a one-line error
     when it is longer than `max_periods`, with its length and a way out."""
-    if isinstance(max_periods, bool) or not isinstance(max_periods, int | np.integer) \
-            or max_periods < 1:
-        raise ValueError(f"{where}: max_periods={max_periods!r} must be an integer >= 1")
+    _check_max_periods(max_periods, where)
     n, src = _periods(model, maneuver, where)
     if n <= max_periods:
         return n
@@ -978,22 +1007,34 @@ def _check_period(model, maneuver, max_periods, where) -> int:
         t_ms = f"{n / float(model.mesh.mesh.f_m) * 1e3:.4g} ms"
     except (TypeError, jax.errors.ConcretizationTypeError):
         t_ms = f"{n / model.f_mesh * 1e3:.4g} ms at the built speed"
+    raise ValueError(_period_message(src, max_periods, where, t_ms))
+
+
+def _check_max_periods(max_periods, where):
+    if isinstance(max_periods, bool) or not isinstance(max_periods, int | np.integer) \
+            or max_periods < 1:
+        raise ValueError(f"{where}: max_periods={max_periods!r} must be an integer >= 1")
+
+
+def _period_message(src, max_periods: int, where: str, t_ms: str) -> str:
+    """The one-line refusal of a common period of the sources `src` above `max_periods`."""
+    n = _in_mesh_periods(src)
     runouts = [lab for lab, _, r in src if r]
-    n_dry = int(_common_period([o for _, o, r in src if not r]) * src[0][1])
+    dry = [x for x in src if not x[2]]
+    n_dry = _in_mesh_periods(dry)
     if runouts and n_dry <= max_periods:
-        why = (f"the common period of the mesh{'es' if len(src) - len(runouts) > 1 else ''} "
+        why = (f"the common period of {', '.join(lab for lab, _, _ in dry)} "
                f"and {' and '.join(runouts)}"
                + (": the hunting-tooth period" if len(runouts) > 1 else ""))
         way = (f"raise max_periods to {n} (the cost grows in proportion), or pass "
                "runouts='drop' for the steady state without runouts, periodic over "
                f"{n_dry} mesh period{'s' if n_dry > 1 else ''}")
     else:
-        why = "the common period of " + ", ".join(lab for lab, _, r in src if not r)
+        why = "the common period of " + ", ".join(lab for lab, _, _ in dry)
         way = (f"raise max_periods to {n} (the cost grows in proportion), or choose tooth "
                "counts with larger common factors")
-    raise ValueError(f"{where}: the excitation repeats only after {n} mesh periods ({t_ms}; "
-                     f"{why}), more than max_periods={max_periods}; {way} "
-                     "(docs/steady-state.md#periods)")
+    return (f"{where}: the excitation repeats only after {n} mesh periods ({t_ms}; {why}), "
+            f"more than max_periods={max_periods}; {way} (docs/steady-state.md#periods)")
 
 
 def _mesh_frequencies(model) -> tuple[float, ...]:

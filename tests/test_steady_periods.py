@@ -6,6 +6,7 @@ integrations."""
 
 import dataclasses
 import math
+import re
 from fractions import Fraction
 
 import equinox as eqx
@@ -16,7 +17,19 @@ from _train_fixtures import idler_train, two_stage_train
 
 import jaxgear as jg
 from jaxgear import build_train
-from jaxgear.steady import _common_period, excitation_periods, speed_orders, without_runouts
+from jaxgear.steady import (
+    _check_max_periods,
+    _common_period,
+    _in_mesh_periods,
+    _orders,
+    _period_message,
+    _sources,
+    _step_factor,
+    _train_topology,
+    excitation_periods,
+    speed_orders,
+    without_runouts,
+)
 
 IDLER = (23, 41, 57)
 STAGES = (20, 40, 25, 50)  # counter shaft at 1/2, stage 2 mesh order 25/2: 8 stage-1 periods
@@ -36,16 +49,6 @@ def with_runouts(model, which, e=5e-6):
     return model
 
 
-@pytest.fixture(scope="module")
-def idler():
-    return build_train(idler_train(teeth=IDLER))
-
-
-@pytest.fixture(scope="module")
-def two_stage():
-    return build_train(two_stage_train(teeth=STAGES))
-
-
 def test_common_period_arithmetic():
     # periods q/p of the orders p/q: lcm(q)/gcd(p) input revolutions
     assert _common_period([Fraction(23), Fraction(575, 57)]) == Fraction(57, 23)
@@ -53,63 +56,98 @@ def test_common_period_arithmetic():
     assert _common_period([Fraction(20), Fraction(1), Fraction(1, 2)]) == 2
 
 
-def test_idler_train_period_by_hand(idler):
+def _periods_of(train, runouts=(), maneuver=None, where="steady_state"):
+    """The sources and the common period (in first-mesh periods) of `train` with runouts on
+    the gears `runouts` ((mesh index, 1 | 2)), from its tooth counts (no build)."""
+    top = _train_topology(train)
+    flags = [((k, 1) in runouts, (k, 2) in runouts) for k in range(len(top))]
+    src = _sources(top, flags, False, maneuver, where)
+    return src, _in_mesh_periods(src)
+
+
+def test_idler_train_period_by_hand():
     z1, zi, z3 = IDLER
-    _, meshes = speed_orders(idler)
+    t = idler_train(teeth=IDLER)
+    _, meshes = _orders(_train_topology(t))
     assert meshes == {"m1": z1, "m2": z1}  # the meshes of one idler: one mesh frequency
-    assert excitation_periods(idler) == 1
+    assert _periods_of(t)[1] == 1
     # a runout on a gear of z teeth repeats every z mesh periods (one turn of that gear)
-    assert excitation_periods(with_runouts(idler, [(0, 1)])) == z1
-    assert excitation_periods(with_runouts(idler, [(1, 1)])) == zi  # the idler, via mesh 2
-    full = with_runouts(idler, [(0, 1), (0, 2), (1, 2)])
-    assert excitation_periods(full) == math.lcm(z1, zi, z3) == z1 * zi * z3
-    assert excitation_periods(without_runouts(full)) == 1  # every mesh's runouts dropped
+    assert _periods_of(t, [(0, 1)])[1] == z1
+    assert _periods_of(t, [(1, 1)])[1] == zi  # the idler, via mesh 2
+    assert _periods_of(t, [(0, 1), (0, 2), (1, 2)])[1] == math.lcm(z1, zi, z3) == z1 * zi * z3
     # a periodic input torque of order k = p/q: z1 q / gcd(p, z1) mesh periods
     man = jg.PeriodicLoad(jg.LevelFlight(), 10.0, order=3.5)
-    assert excitation_periods(idler, man) == z1 * 2 // math.gcd(7, z1)
+    assert _periods_of(t, maneuver=man)[1] == z1 * 2 // math.gcd(7, z1)
 
 
-def test_compound_train_period_by_hand(two_stage):
+def test_compound_train_period_by_hand():
     z1, z2, z3, z4 = STAGES
-    shafts, meshes = speed_orders(two_stage)
-    assert shafts == {"input": 1, "counter": Fraction(-z1, z2), "output": Fraction(z1 * z3,
-                                                                                    z2 * z4)}
+    t = two_stage_train(teeth=STAGES)
+    shafts, meshes = _orders(_train_topology(t), ("input", "counter", "output"))
+    assert shafts == {"input": 1, "counter": Fraction(-z1, z2),
+                      "output": Fraction(z1 * z3, z2 * z4)}
+    assert list(shafts) == ["input", "counter", "output"]
     assert meshes == {"stage1": z1, "stage2": Fraction(z1 * z3, z2)}
-    assert [float(v) for v in meshes.values()] == pytest.approx(
-        [f / two_stage.mesh_frequencies[0] * z1 for f in two_stage.mesh_frequencies])
     # stage 2's mesh period is 8/5 of stage 1's: 8 stage-1 (5 stage-2) mesh periods
-    assert excitation_periods(two_stage) == 8
+    assert _periods_of(t)[1] == 8
     # the output turns once per 4 input turns = 80 stage-1 mesh periods
-    assert excitation_periods(with_runouts(two_stage, [(1, 2)])) == 80
+    assert _periods_of(t, [(1, 2)])[1] == 80
     # the counter shaft once per 2 input turns = 40, a multiple of 8
-    assert excitation_periods(with_runouts(two_stage, [(0, 2)])) == 40
-    # 64 steps per period of the faster stage-1 mesh: 8 * 64 over the common period
-    from jaxgear.steady import _steps
+    assert _periods_of(t, [(0, 2)])[1] == 40
+    # coprime stages (23/57, 25/50): one counter-shaft turn, 57 stage-1 mesh periods
+    assert _periods_of(two_stage_train(teeth=(23, 57, 25, 50)))[1] == 57
+    # the fixed steps count per period of the faster mesh
+    assert _step_factor(meshes) == 1  # stage 2 (12.5 per input turn) is slower
+    up = _orders(_train_topology(two_stage_train(teeth=(20, 20, 50, 25))))[1]
+    assert _step_factor(up) == Fraction(50, 20)  # stage 2 at 50 per input turn
 
-    assert _steps(two_stage, 8, 64) in (8 * 64, 16 * 64, 32 * 64)
+
+def test_periods_above_the_cap_refused_in_one_line():
+    src, _ = _periods_of(idler_train(teeth=IDLER), [(0, 1), (0, 2), (1, 2)])
+    msg = _period_message(src, 64, "steady_state", "93.5 ms")
+    assert re.fullmatch(r"steady_state: the excitation repeats only after 53751 mesh periods "
+                        r"\(93.5 ms; the common period of mesh m1 .*, mesh m2 .* and the runout "
+                        r"of gear g_in on shaft input \(23 teeth\) and .*: the hunting-tooth "
+                        r"period\), more than max_periods=64; raise max_periods to 53751 .*"
+                        r"runouts='drop' .*periodic over 1 mesh period \(docs.*\)", msg), msg
+    assert "\n" not in msg
+    t = two_stage_train(teeth=STAGES)
+    msg = _period_message(_periods_of(t, [(1, 2)])[0], 40, "speed_sweep", "1 ms")
+    assert re.search(r"repeats only after 80 mesh periods .*max_periods=40.*runouts='drop' for "
+                     r"the steady state without runouts, periodic over 8 mesh periods", msg)
+    # no runouts: the meshes themselves; dropping runouts would not help, so it is not offered
+    msg = _period_message(_periods_of(t)[0], 4, "steady_state", "1 ms")
+    assert re.search(r"after 8 mesh periods .*common period of mesh stage1 .*raise max_periods "
+                     r"to 8 .*tooth counts", msg)
+    assert "runouts='drop'" not in msg
+    with pytest.raises(ValueError, match="max_periods=0 must be an integer >= 1"):
+        _check_max_periods(0, "steady_state")
+    with pytest.raises(ValueError, match=r"steady_state: PeriodicLoad order=3.14159.* is not a "
+                       r"ratio of small integers"):
+        _periods_of(t, maneuver=jg.PeriodicLoad(jg.LevelFlight(), 10.0, order=math.pi))
 
 
-def test_periods_above_the_cap_refused_in_one_line(idler, two_stage):
+@pytest.mark.slow
+def test_built_trains_periods_and_refusal():
+    """The same on built models: without_runouts reaches every mesh, steady_state refuses a
+    long period before any solve."""
+    idler = build_train(idler_train(teeth=IDLER))
+    assert excitation_periods(idler) == 1
+    f_in = float(idler.speed) / (2 * math.pi)
+    assert [float(v) * f_in for v in speed_orders(idler)[1].values()] == pytest.approx(
+        idler.mesh_frequencies, rel=1e-14)
     full = with_runouts(idler, [(0, 1), (0, 2), (1, 2)])
-    with pytest.raises(ValueError, match=r"steady_state: the excitation repeats only after "
-                       r"53751 mesh periods \(\d.* ms; .*hunting-tooth period\), more than "
-                       r"max_periods=64; raise max_periods to 53751 .*runouts='drop'") as e:
+    assert excitation_periods(full) == math.prod(IDLER)
+    assert excitation_periods(without_runouts(full)) == 1
+    with pytest.raises(ValueError, match=r"repeats only after 53751 mesh periods") as e:
         jg.steady_state(full)
     assert "\n" not in str(e.value)
-    with pytest.raises(ValueError, match=r"repeats only after 80 mesh periods .*max_periods=40"
-                       r".*runouts='drop' for the steady state without runouts, periodic over "
-                       r"8 mesh periods"):
-        jg.speed_sweep(with_runouts(two_stage, [(1, 2)]), [3000.0], max_periods=40)
-    # no runouts: the meshes themselves; dropping runouts would not help, so it is not offered
-    with pytest.raises(ValueError, match=r"after 8 mesh periods .*common period of mesh stage1"
-                       r".*raise max_periods to 8 .*tooth counts") as e:
-        jg.steady_state(two_stage, max_periods=4)
-    assert "runouts='drop'" not in str(e.value)
-    with pytest.raises(ValueError, match="max_periods=0 must be an integer >= 1"):
-        jg.steady_state(idler, max_periods=0)
-    with pytest.raises(ValueError, match=r"PeriodicLoad order=3.14159.* is not a ratio of small "
-                       r"integers"):
-        jg.steady_state(idler, jg.PeriodicLoad(jg.LevelFlight(), 10.0, order=math.pi))
+    two = build_train(two_stage_train(teeth=STAGES))
+    assert excitation_periods(two) == 8
+    assert excitation_periods(with_runouts(two, [(1, 2)])) == 80
+    from jaxgear.steady import _steps
+
+    assert _steps(two, 8, 64) % (8 * 64) == 0
 
 
 # ------------------------------------------------------------------------ slow: against time

@@ -17,8 +17,14 @@ from _train_fixtures import idler_train
 import jaxgear as jg
 from jaxgear import build_train
 from jaxgear.gearbox import nonlinear_elements, nonlinear_force
-from jaxgear.modes import gyroscopic_matrix, gyroscopic_modes, order_lines
-from jaxgear.steady import speed_orders
+from jaxgear.modes import (
+    _parts,
+    _train_order_lines,
+    gyroscopic_matrix,
+    gyroscopic_modes,
+    order_lines,
+)
+from jaxgear.steady import _orders, _train_topology, speed_orders
 from jaxgear.train import Train
 from jaxgear.units import RPM
 
@@ -41,6 +47,7 @@ def _rel(a, b):
     return float(np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1e-300))
 
 
+@pytest.mark.slow
 def test_one_mesh_train_has_the_two_shaft_models_modes():
     case = jg.cases.centrifuge_rig_linear()
     case = dataclasses.replace(case, casing=jg.RigidCasing(), gear_pair=dataclasses.replace(
@@ -59,6 +66,7 @@ def test_one_mesh_train_has_the_two_shaft_models_modes():
     assert set(a.whirl_label) >= {"forward", "backward"}
 
 
+@pytest.mark.slow
 def test_idler_train_modes_equal_a_direct_eigen_solve(idler, idler_modes):
     """K_t assembled here independently of the energy parts: the linear stiffness plus the
     Jacobian of every nonlinear element's static force (both meshes) at the static state."""
@@ -69,13 +77,20 @@ def test_idler_train_modes_equal_a_direct_eigen_solve(idler, idler_modes):
     z = jnp.zeros_like(q_s)
     J = jax.jacfwd(lambda q: nonlinear_force(els, 0.0, q, z, static=True))(q_s)
     K = np.asarray(idler.stiffness_matrix()) - np.asarray(J)
+    # the energy parts add up to it (every shaft, bearing and both meshes; nothing missing)
+    _, Kp, Mp = _parts(idler, jg.LevelFlight())
+    assert _rel(K, sum(Kp)) <= 1e-12
+    assert _rel(idler.mass_matrix(), sum(Mp)) <= 1e-15
     w, _ = gyroscopic_modes(np.asarray(idler.mass_matrix()), K, gyroscopic_matrix(idler))
-    assert _rel(w / (2 * np.pi), md.frequency) <= 1e-9
+    # (the state-space eigen-solve turns the 1e-17 round-off between the two K into up to
+    # 4e-7 on the nearly degenerate gyroscopic pairs: measured)
+    np.testing.assert_allclose(w / (2 * np.pi), md.frequency, rtol=2e-6)
     # each shaft's gyroscopic matrix at its own speed: the idler turns backwards
     np.testing.assert_allclose(md.shaft_speed, float(idler.speed) * np.array(
         [1.0, -TEETH[0] / TEETH[1], TEETH[0] / TEETH[2]]), rtol=1e-14)
 
 
+@pytest.mark.slow
 def test_idler_train_energy_fractions_whirl_and_xarray(idler, idler_modes):
     md = idler_modes
     np.testing.assert_allclose(md.strain_fraction.sum(axis=1), 1.0, atol=1e-12)
@@ -114,6 +129,7 @@ def test_idler_train_energy_fractions_whirl_and_xarray(idler, idler_modes):
             "strain_mesh:m1"} <= set(row)
 
 
+@pytest.mark.slow
 def test_rigid_train_on_a_soft_load_coupling(idler):
     """With the load coupling k_L softened 1e4 times the lowest mode is the whole train turning
     on it: the shafts turn in the speed ratios ρ_s (by hand from the teeth: 1, −z1/z2, z1/z3)
@@ -139,13 +155,35 @@ def test_rigid_train_on_a_soft_load_coupling(idler):
     assert md.strain_fraction[0, md.parts.index("load_coupling")] > 0.99
 
 
-def test_train_order_lines_by_hand(idler):
+def _lines_by_hand():
+    z1, z2, z3 = TEETH
+    # both meshes of the idler have the input mesh frequency: one line for the two
+    return {"1x input shaft": 1 / 60, "1x idler shaft": z1 / z2 / 60,
+            "1x output shaft": z1 / z3 / 60, "1x mesh m1,m2": z1 / 60,
+            "2x mesh m1,m2": 2 * z1 / 60}
+
+
+def test_train_order_lines_by_hand_fast():
+    """From the train's tooth counts (no build); the built model's in the slow test below."""
+    top = _train_topology(idler_train(teeth=TEETH, gammas=(0.0, 60.0)))
+    o = _train_order_lines(*_orders(top, ("input", "idler", "output")), 2)
+    assert o == pytest.approx(_lines_by_hand(), rel=1e-15)
+    assert list(o) == list(_lines_by_hand())
+    # the two-stage train: two mesh lines, shafts at different speeds
+    from _train_fixtures import two_stage_train
+
+    top = _train_topology(two_stage_train(teeth=(20, 40, 25, 50)))
+    o = _train_order_lines(*_orders(top, ("input", "counter", "output")), 1)
+    assert o == pytest.approx({"1x input shaft": 1 / 60, "1x counter shaft": 0.5 / 60,
+                               "1x output shaft": 0.25 / 60, "1x mesh stage1": 20 / 60,
+                               "1x mesh stage2": 12.5 / 60}, rel=1e-15)
+
+
+@pytest.mark.slow
+def test_train_order_lines_and_campbell(idler):
     z1, z2, z3 = TEETH
     o = order_lines(idler, mesh_harmonics=2)
-    # both meshes of the idler have the input mesh frequency: one line for the two
-    assert o == pytest.approx({"1x input shaft": 1 / 60, "1x idler shaft": z1 / z2 / 60,
-                               "1x output shaft": z1 / z3 / 60, "1x mesh m1,m2": z1 / 60,
-                               "2x mesh m1,m2": 2 * z1 / 60}, rel=1e-15)
+    assert o == pytest.approx(_lines_by_hand(), rel=1e-15)
     shafts, meshes = speed_orders(idler)
     assert shafts == {"input": 1, "idler": Fraction(-z1, z2), "output": Fraction(z1, z3)}
     assert meshes == {"m1": z1, "m2": z1}
