@@ -131,11 +131,14 @@ def test_idler_train_energy_fractions_whirl_and_xarray(idler, idler_modes):
 
 @pytest.mark.slow
 def test_rigid_train_on_a_soft_load_coupling(idler):
-    """With the load coupling k_L softened 1e4 times the lowest mode is the whole train turning
-    on it: the shafts turn in the speed ratios ρ_s (by hand from the teeth: 1, −z1/z2, z1/z3)
-    and ω² = k_L / Σ J_s (ρ_s/ρ_out)² (the Rayleigh quotient of that shape; J_s the shaft's
-    polar inertia)."""
-    soft = eqx.tree_at(lambda m: m.load_stiffness, idler, idler.load_stiffness * 1e-4)
+    """With the load coupling k_L softened 1e4 times (and the power 100 times, so that the
+    static twist stays small) the lowest mode is the whole train turning on it: the shafts
+    turn in the speed ratios ρ_s (by hand from the teeth: 1, −z1/z2, z1/z3) and
+    ω² ≈ k_L / Σ J_s (ρ_s/ρ_out)², the Rayleigh quotient of that shape (J_s: the shaft's polar
+    inertia), an upper bound: the train's own torsional compliance in series lowers it by
+    about k_L/(2 k_train) (measured 9e-5 here, 9e-4 at k_L/1e3: linear in k_L)."""
+    soft = eqx.tree_at(lambda m: (m.load_stiffness, m.power), idler,
+                       (idler.load_stiffness * 1e-4, idler.power * 1e-2))
     md = jg.modes(soft)
     x = md.shapes[:, 0].real
     z1, z2, z3 = TEETH
@@ -148,11 +151,12 @@ def test_rigid_train_on_a_soft_load_coupling(idler):
         J.append(float(np.sum(np.asarray(s.M)[np.ix_(iz - o, iz - o)])))
     ref = np.mean(theta[2]) / rho[2]
     for i in range(3):
-        np.testing.assert_allclose(theta[i], ref * rho[i], rtol=2e-3)
+        np.testing.assert_allclose(theta[i], ref * rho[i], rtol=5e-4)
     J_eff = sum(Ji * (r / rho[2]) ** 2 for Ji, r in zip(J, rho))
     f_ref = np.sqrt(float(soft.load_stiffness) / J_eff) / (2 * np.pi)
-    assert md.frequency[0] == pytest.approx(f_ref, rel=1e-3)
-    assert md.strain_fraction[0, md.parts.index("load_coupling")] > 0.99
+    assert md.frequency[0] == pytest.approx(f_ref, rel=5e-4)
+    assert md.frequency[0] < f_ref  # the Rayleigh quotient bounds it from above
+    assert md.strain_fraction[0, md.parts.index("load_coupling")] > 0.999
 
 
 def _lines_by_hand():
