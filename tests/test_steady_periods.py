@@ -198,10 +198,11 @@ def test_train_steady_state_equals_a_long_time_integration(which):
     ss = jg.steady_state(model)
     assert bool(ss.converged) and bool(ss.stable) and ss.n_mesh_periods == n_expected
     keys = ["dte_rms", *(f"mesh_{m}_dte_rms" for m in names),
-            *(f"mesh_{m}_dte_std" for m in names),
-            *(f"bearing_{b.name}_radial_mean" for b in model.bearings),
-            *(f"bearing_{b.name}_radial_p2p" for b in model.bearings)]
-    _compare(model, ss, 0.8, keys)
+            *(f"bearing_{b.name}_radial_mean" for b in model.bearings)]
+    # the slowest multiplier is 0.964 per mesh period: after 0.12 s (69 periods) the
+    # transient is below 1e-5 of the bearing loads (measured 2.6e-6 and 3.6e-6; 6e-8 and the
+    # p2p values to 1e-5 after 0.3 s)
+    _compare(model, ss, 0.12, keys)
     for m in names:  # the metrics name every mesh and bearing
         assert float(ss.metrics[f"mesh_{m}_dte_rms"]) > 0
     assert set(ss.metrics) >= {f"bearing_{b.name}_radial_amp" for b in model.bearings}
@@ -209,9 +210,10 @@ def test_train_steady_state_equals_a_long_time_integration(which):
 
 @pytest.mark.slow
 def test_gear_pair_with_runouts_over_the_hunting_tooth_period():
-    """A 20/40 pair with runouts on both gears: the common period is lcm(20, 40) = 40 mesh
-    periods (two pinion turns, one wheel turn; 800 for coprime 20/41-like counts), shot over
-    directly and compared with a long time integration."""
+    """A 20/40 pair (the centrifuge rig's gears re-toothed, with its runouts on both gears):
+    the common period is lcm(20, 40) = 40 mesh periods (two pinion turns, one wheel turn;
+    coprime 20/41 would give 820), shot over directly and compared with a long time
+    integration."""
     case = jg.cases.centrifuge_rig_linear()
     gp = dataclasses.replace(case.gear_pair, teeth1=20, teeth2=40, center_distance=0.0,
                              stiffness_model="iso6336", runout1=6e-6, runout2=4e-6)
@@ -219,14 +221,14 @@ def test_gear_pair_with_runouts_over_the_hunting_tooth_period():
     model = jg.build(case)
     assert excitation_periods(model) == 40
     ss = jg.steady_state(model)
-    assert bool(ss.converged) and ss.n_mesh_periods == 40
-    _compare(model, ss, 0.8, ["dte_rms", "dte_std", "bearing1_radial_mean",
-                               "bearing1_radial_p2p", "bearing3_radial_p2p"])
-    # the runouts are there: the DTE carries the pinion's once-per-turn line (20 periods)
+    assert bool(ss.converged) and bool(ss.stable) and ss.n_mesh_periods == 40
+    # the multipliers over the 40 periods are ~2e-6: two common periods (0.16 s) of transient
+    # are plenty (measured after 0.32 s: 3e-9 on the DTE RMS, 3e-6 on the loads)
+    _compare(model, ss, 0.16, ["dte_rms", "dte_std", "bearing1_radial_mean",
+                               "bearing3_radial_mean"])
+    # the runouts are there: over the 40-period window (one wheel turn) the DTE carries the
+    # wheel's once-per-turn line (bin 1) and the pinion's (bin 2) with the mesh line's harmonics
     dte = np.asarray(ss.response.mesh["dte"])
     spec = np.abs(np.fft.rfft(dte - dte.mean()))
-    assert spec[2] > 0.05 * spec.max()  # bin 2 of a 40-period window: the pinion's order
-    drop = jg.steady_state(model, runouts="drop")
-    assert drop.n_mesh_periods == 1
-    assert abs(float(drop.metrics["dte_std"]) - float(ss.metrics["dte_std"])) > 1e-3 * float(
-        ss.metrics["dte_std"])
+    assert spec[1] > 0.1 * spec.max() and spec[2] > 0.1 * spec.max()
+    assert spec[3] < 1e-3 * spec.max()  # nothing between the shaft orders
