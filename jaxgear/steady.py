@@ -3,7 +3,8 @@ r"""Periodic steady state by shooting, speed sweeps with continuation (docs/stea
 **Method: shooting.** For a time-invariant maneuver the excitation of the gearbox (mesh
 stiffness, transmission error, runouts, a :class:`jaxgear.PeriodicLoad`) is periodic with a
 period $T$ (:func:`excitation_periods`): the mesh period $T_m = 1/f_m$ without runouts, or the
-shortest common period of the mesh, the shafts and the external load. The steady state is the
+shortest common period of the meshes (a gear train's), the shafts and the external load, exact
+from the integer tooth counts. The steady state is the
 fixed point of the one-period map $P$ of the reduced equations of `jaxgear.solve`
 ($y = [η, \dot η]$ scaled as there, excitation fully on):
 
