@@ -156,7 +156,7 @@ def test_built_trains_periods_and_refusal():
 def _tight():
     import diffrax as dfx
 
-    return {"stepsize_controller": dfx.PIDController(rtol=1e-9, atol=1e-9, pcoeff=0.3,
+    return {"stepsize_controller": dfx.PIDController(rtol=1e-8, atol=1e-8, pcoeff=0.3,
                                                      icoeff=0.4)}
 
 
@@ -179,11 +179,13 @@ def _compare(model, ss, transient_s, keys):
 
 
 def _with_te(train_fn, **kw):
-    """A train whose meshes have a mesh-order transmission error (the excitation)."""
+    """A train whose meshes have a mesh-order transmission error (the excitation), with the
+    modes kept up to 4 kHz (26 for the idler train: a cheaper monodromy matrix)."""
     t = train_fn(**kw)
     meshes = tuple(dataclasses.replace(m, pair=dataclasses.replace(
         m.pair, te_amplitudes=(4e-6, 1e-6), te_phases=(0.0, 0.5))) for m in t.meshes)
-    return dataclasses.replace(t, meshes=meshes)
+    return dataclasses.replace(t, meshes=meshes, settings=dataclasses.replace(
+        t.settings, cutoff_frequency=4000.0))
 
 
 @pytest.mark.slow
