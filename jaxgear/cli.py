@@ -314,7 +314,8 @@ class _Stages:
 
 
 def _table(rows: list[dict[str, float]], bearing_names: list[str]) -> str:
-    """A compact summary table in engineering units (bearings by the case's names)."""
+    """A compact summary table in engineering units (bearings by the case's names; with
+    rolling bearings, the shortest L10h of any bearing as the last column)."""
     cols = [("overload", "g", "overload_g", 1.0)]
     cols += [(f"{n} rad", "kN", f"bearing{i}_radial_mean", 1e-3)
              for i, n in enumerate(bearing_names, 1)]
@@ -326,6 +327,10 @@ def _table(rows: list[dict[str, float]], bearing_names: list[str]) -> str:
         ("σH mean", "MPa", "contact_stress_mean", 1e-6),
         ("acc rms", "g", "casing_accel_x_rms", 1.0 / 9.80665),
     ]
+    lives = [k for k in (rows[0] if rows else {}) if k.endswith("_L10h")]
+    if lives:  # rolling bearings: the shortest ISO 281 life of any bearing
+        cols.append(("L10h min", "h", "L10h_min", 1.0))
+        rows = [{**r, "L10h_min": min(r[k] for k in lives)} for r in rows]
     head = [f"{c[0]} [{c[1]}]" for c in cols]
     body = [[f"{r[c[2]] * c[3]:.4g}" for c in cols] for r in rows]
     w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
@@ -562,8 +567,10 @@ def _cmd_run(args) -> int:
         check_result(res, [what], source, case)
     stages.done(f"({int(res.num_steps)} steps)")
     stages.start("summarising and drawing figures")
-    rows = io.summary_rows(summarize(res, bearing_names=model_bearing_names(model)), [n[0]])
-    ds = io.response_to_xarray(res, case=case, overload_g=n[0])
+    # with the model: the life metrics of its rolling bearings too (bearing{i}_L10h, ...)
+    summary = summarize(res, model, bearing_names=model_bearing_names(model))
+    rows = io.summary_rows(summary, [n[0]])
+    ds = io.response_to_xarray(res, case=case, overload_g=n[0], summary=summary)
     ds.attrs["load_factor_g"] = list(n)
     figs = plot.run_figures(res, title=case.name, bearing_names=_bearing_names(case))
     stages.done()
@@ -606,11 +613,30 @@ def _cmd_sweep(args) -> int:
         check_result(sw.responses, labels, source, case)
     stages.done()
     stages.start("summarising and drawing figures")
+    sw = _with_life_metrics(sw, model)
     rows = io.summary_rows(sw.summary, sw.overload_g)
     ds = sw.to_xarray(case=case)
     figs = plot.sweep_figures(sw, title=case.name, bearing_names=_bearing_names(case))
     stages.done()
     return _write_and_report(out, rows, ds, figs, stages, args, case)
+
+
+def _with_life_metrics(sw, model):
+    """`sw` with the life metrics of `model`'s rolling bearings added to its summary, per case
+    (`jaxgear.life_metrics` of each kept response; the same values as
+    `jaxgear.summarize(response, model)`); unchanged for a model without rolling bearings."""
+    import dataclasses
+
+    import equinox as eqx
+
+    from .life import life_metrics
+
+    if sw.responses is None:
+        return sw
+    life = eqx.filter_vmap(lambda r: life_metrics(model, r))(sw.responses)
+    if not life:
+        return sw
+    return dataclasses.replace(sw, summary={**sw.summary, **life})
 
 
 #: the project's documentation page for each section of the model description

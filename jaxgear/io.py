@@ -14,14 +14,16 @@ conventions are defined in docs/outputs.md:
   `bearing_moment`, and `mesh_<name>` for every mesh output of :class:`jaxgear.Response`;
 - spectra: `<name>_spectrum` (dimension `frequency` instead of `time`) for every time history
   except the bearing load angle;
-- the summary metrics (`jaxgear.SUMMARY_NAMES`), one value per case, `solver_result` and
-  `num_steps`;
+- the summary metrics (`jaxgear.SUMMARY_NAMES`, then the life metrics `bearing{i}_L10h`,
+  `bearing{i}_L10r` and `bearing{i}_contact_stress_max` of every rolling-element bearing when
+  the model is given), one value per case, `solver_result` and `num_steps`;
 - attributes: `jaxgear_version`, `case_name`, `case_toml` (the full case file text, for
   provenance, when the case is given), `bearing_names`, `f_mesh`, `f_shaft1`, `f_shaft2` (Hz),
   `conventions`, `created`.
 
-`summary.csv` has a header row of names (`overload_g`, then `jaxgear.SUMMARY_NAMES`), a
-second row of units, then one row per case.
+`summary.csv` has a header row of names (`overload_g`, then `jaxgear.SUMMARY_NAMES`, then the
+life metrics of the rolling bearings if the summary has them), a second row of units (life in
+`h`, contact stress in `Pa`), then one row per case.
 """
 
 from __future__ import annotations
@@ -144,6 +146,20 @@ _BEARING_BASE = re.compile(r"bearing([1-9][0-9]*)(?:_(?:x|y|z|radial))?")
 _BEARING_COMPONENTS = {"x": "x load", "y": "y load", "z": "axial (z) load",
                        "radial": "radial load (resultant of x and y)"}
 
+_LIFE = re.compile(r"bearing([1-9][0-9]*)_(L10h|L10r|contact_stress_max)")
+
+#: the life metrics of a rolling bearing (`jaxgear.life_metrics`): unit, definition, label
+_LIFE_METRICS = {
+    "L10h": ("h", ("ISO 281 basic rating life L10h in hours, 10^6 (C/P_m)^p / (60 n), from "
+                   "the mean dynamic equivalent load P_m = (mean P^p)^(1/p) over the window "
+                   "(P = X F_r + Y F_a, smoothed e switch)"), "L10h"),
+    "L10r": ("h", ("life in hours from the element loads of the internal load distribution "
+                   "(ISO/TS 16281 style, normalised to ISO 281 at its reference "
+                   "distribution), 1/L averaged over the window"), "L10r"),
+    "contact_stress_max": ("Pa", ("largest Hertz contact pressure of any rolling element's "
+                                  "inner-ring contact over the window"), "max. contact stress"),
+}
+
 
 def _split_summary_name(name: str) -> tuple[str, str]:
     for stat in sorted(_STATS, key=len, reverse=True):
@@ -185,6 +201,8 @@ def summary_units(name: str) -> str:
     train's per-mesh name)."""
     if (pm := _per_mesh_metric(name)) is not None:
         return summary_units(pm[1])
+    if (lm := _LIFE.fullmatch(name)) is not None:
+        return _LIFE_METRICS[lm.group(2)][0]
     try:
         base, stat = _split_summary_name(name)
     except ValueError:
@@ -216,6 +234,10 @@ def summary_description(name: str, bearing_names: Sequence[str] | None = None) -
     """
     if (pm := _per_mesh_metric(name)) is not None:
         return f"{summary_description(pm[1])}, mesh {pm[0]}"
+    if (lm := _LIFE.fullmatch(name)) is not None:
+        i = int(lm.group(1))
+        who = f"bearing {i}" + (f" ({bearing_names[i - 1]})" if bearing_names else "")
+        return f"{_LIFE_METRICS[lm.group(2)][1]}, {who} (a rolling-element bearing)"
     base, stat = _split_summary_name(name)
     if (nb := _named_bearing(base, stat)) is not None:
         who = f"bearing {nb[0]}"
@@ -240,6 +262,8 @@ def summary_label(name: str) -> str:
     """A short axis label for the summary metric `name`, e.g. "DTE, std about the mean"."""
     if (pm := _per_mesh_metric(name)) is not None:
         return f"{summary_label(pm[1])} ({pm[0]})"
+    if (lm := _LIFE.fullmatch(name)) is not None:
+        return f"bearing {lm.group(1)} {_LIFE_METRICS[lm.group(2)][2]}"
     base, stat = _split_summary_name(name)
     short = {"center_distance_offset": "centre-distance offset Δa",
              "mesh_stiffness": "mesh stiffness k_m", "dte": "DTE δ", "backlash": "backlash b",
@@ -429,7 +453,8 @@ def _dataset(res, summary: Mapping | None, overload_g, batched: bool, case, titl
     return ds
 
 
-def response_to_xarray(res, *, case=None, overload_g: float | None = None):
+def response_to_xarray(res, *, case=None, overload_g: float | None = None, model=None,
+                       summary: Mapping | None = None):
     """One simulation as an `xarray.Dataset` (layout in the module docstring).
 
     **Arguments:**
@@ -438,16 +463,22 @@ def response_to_xarray(res, *, case=None, overload_g: float | None = None):
     - `case`: the :class:`jaxgear.Case` it came from (name and TOML text go in the attributes).
     - `overload_g`: if given, the level-flight overload of the run (g); the Dataset then has a
       length-1 `overload_g` dimension, the same layout as a sweep's.
+    - `model`: the :class:`jaxgear.Gearbox` of `res` (optional): with it the summary holds the
+      life metrics of its rolling-element bearings (`jaxgear.summarize(res, model)`).
+    - `summary`: the summary of `res` if already computed (`jaxgear.summarize(res, model)`);
+      default: computed here.
 
-    **Returns:** an `xarray.Dataset`, SI units in each variable's `units` attribute, with the
-    summary metrics of :func:`jaxgear.summarize` included.
+    **Returns:** an `xarray.Dataset`, SI units in each variable's `units` attribute (lives in
+    `h`), with the summary metrics of :func:`jaxgear.summarize` included.
     """
     from .metrics import summarize
 
     if _np(res.ts).ndim != 1:
         raise ValueError(f"response_to_xarray: res.ts has shape {_np(res.ts).shape}; a batched "
                          "Response belongs to a Sweep (use sweep_to_xarray)")
-    summary = {k: _np(v) for k, v in summarize(res).items()}
+    if summary is None:
+        summary = summarize(res, model)
+    summary = {k: _np(v) for k, v in summary.items()}
     ds = _dataset(res, summary, None, False, case, "jaxgear simulation")
     if overload_g is not None:
         ds = ds.expand_dims(overload_g=[float(overload_g)])
@@ -474,12 +505,23 @@ def sweep_to_xarray(sweep, *, case=None):
 
 
 def summary_rows(summary: Mapping, overload_g) -> list[dict[str, float]]:
-    """Rows for :func:`write_summary_csv` from a summary dict (scalars or `(n,)` arrays)."""
-    from .metrics import bearing_names_of, mesh_names_of, n_bearings_of, summary_names
+    """Rows for :func:`write_summary_csv` from a summary dict (scalars or `(n,)` arrays).
+
+    The columns are :func:`jaxgear.summary_names` of the summary's bearings and meshes, then
+    the life metrics of its rolling bearings where it has them
+    (:func:`jaxgear.metrics.life_names_of`; `jaxgear.summarize(res, model)` gives them).
+    """
+    from .metrics import (
+        bearing_names_of,
+        life_names_of,
+        mesh_names_of,
+        n_bearings_of,
+        summary_names,
+    )
 
     og = np.atleast_1d(_np(overload_g))
     names = summary_names(max(n_bearings_of(summary), 1), mesh_names=mesh_names_of(summary),
-                          bearing_names=bearing_names_of(summary))
+                          bearing_names=bearing_names_of(summary)) + life_names_of(summary)
     missing = [n for n in names if n not in summary]
     if missing:
         raise ValueError(f"summary_rows: summary lacks the metrics {missing}")
@@ -495,20 +537,29 @@ def write_summary_csv(path: str | os.PathLike, rows: Iterable[Mapping[str, float
     """Write `summary.csv`: a header row, a units row, then one row per case.
 
     The header is `overload_g` then exactly `jaxgear.summary_names(n)` for the rows' n bearings
-    (`jaxgear.SUMMARY_NAMES` for four); the second row holds the
-    unit of each column (`g`, then SI units from :func:`summary_units`). Values are written
+    (`jaxgear.SUMMARY_NAMES` for four), then the rows' life metrics of rolling bearings
+    (`bearing{i}_L10h`, `bearing{i}_L10r`, `bearing{i}_contact_stress_max`) if they have them;
+    the second row holds the unit of each column (`g`, then the units from
+    :func:`summary_units`: SI, lives in `h`). Values are written
     with full (round-trip) precision. Read it back with :func:`read_summary_csv`, or with
     pandas as `pd.read_csv(path, skiprows=[1])`.
 
     A row with a missing or an unknown column, or a non-finite value, raises `ValueError`
     (nothing is written): a summary never holds NaN.
     """
-    from .metrics import bearing_names_of, mesh_names_of, n_bearings_of, summary_names
+    from .metrics import (
+        bearing_names_of,
+        life_names_of,
+        mesh_names_of,
+        n_bearings_of,
+        summary_names,
+    )
 
     rows = list(rows)
     names = summary_names(max(n_bearings_of(rows[0]) if rows else 4, 1),
                           mesh_names=mesh_names_of(rows[0]) if rows else (),
                           bearing_names=bearing_names_of(rows[0]) if rows else ())
+    names += life_names_of(rows[0]) if rows else ()
     header = ("overload_g", *names)
     for i, r in enumerate(rows):
         keys = set(r)

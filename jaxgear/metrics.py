@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 __all__ = [
     "BEARING_METRIC_NAMES",
     "LABELLED_HARMONICS",
+    "LIFE_METRIC_NAMES",
     "RENAMED",
     "SUMMARY_NAMES",
     "JaxgearWarning",
@@ -43,6 +44,7 @@ __all__ = [
     "bearing_names_of",
     "check_sample_rate",
     "label_frequency",
+    "life_names_of",
     "mean",
     "model_bearing_names",
     "model_summary_names",
@@ -383,6 +385,24 @@ def model_summary_names(model) -> tuple[str, ...]:
     bearings, its mesh names and, for a gear train, its bearing names)."""
     return summary_names(len(model.bearings), mesh_names=tuple(model.mesh_names),
                          bearing_names=model_bearing_names(model))
+
+
+#: the life metrics of one rolling-element bearing, `<metric>` of `bearing{i}_<metric>`
+#: (`jaxgear.life_metrics`; docs/outputs.md#bearing-life-metrics): ISO 281 life (h), life from
+#: the element loads (h), largest element contact stress (Pa). A summary holds them only for
+#: rolling bearings, after the :func:`summary_names`.
+LIFE_METRIC_NAMES: tuple[str, ...] = ("L10h", "L10r", "contact_stress_max")
+
+_LIFE_NAME = re.compile(r"bearing([1-9][0-9]*)_(" + "|".join(LIFE_METRIC_NAMES) + ")")
+
+
+def life_names_of(names) -> tuple[str, ...]:
+    """The life-metric names (`bearing{i}_L10h`, `bearing{i}_L10r`,
+    `bearing{i}_contact_stress_max`) of a summary (a dict or a sequence of summary metric
+    names), in summary.csv order: by bearing number, then :data:`LIFE_METRIC_NAMES`."""
+    found = {(int(m.group(1)), LIFE_METRIC_NAMES.index(m.group(2))): str(n)
+             for n in names if (m := _LIFE_NAME.fullmatch(str(n)))}
+    return tuple(found[k] for k in sorted(found))
 
 
 def n_bearings_of(names) -> int:
