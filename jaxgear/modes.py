@@ -266,7 +266,9 @@ def _parts(model: Gearbox, maneuver: AbstractManeuver):
     for e, T in zip(elements[1:], tangents[1:]):
         el_by_bearing[e.bearing.name] = (e, np.asarray(T))
     for b in model.bearings:
-        K0 = np.asarray(b.linearise(jnp.zeros(6))[0])
+        # the constant part the gearbox folds into K (stiffness_matrix), plus, for a
+        # nonlinear bearing, the tangent of the rest (force − K_fold x) at the static state
+        K0 = np.asarray(b.fold_linearisation()[0])
         Kp = _scatter(n, K0, b.shaft_dofs, b.casing_dofs)
         if b.name in el_by_bearing:
             e, T = el_by_bearing[b.name]

@@ -199,6 +199,13 @@ def sample_times(model: Gearbox, duration: float, transient: float, sample_rate:
 
 
 _S = 2.0**-20  # Newton unknown q / 2^-20 (~1 µm): a power of two, so the scaling is exact
+# Newton iteration limit of the static equilibrium. A journal inside a bearing clearance
+# starts where every contact is open and the tangent is only the residual stiffness (1e-4 of
+# the loaded one): the first steps overshoot deep into the contacts and Newton walks back at
+# (1 − 1/n) of the excess per step (n = 3/2 ball), several times while contacts switch. The
+# rig with 30 µm clearance on the centrifuge arm needs 23–86 steps (47 at rest), so 50
+# failed there; converged solves stop early, so the limit costs nothing otherwise.
+_NEWTON_STEPS = 200
 
 
 def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps):
@@ -262,14 +269,16 @@ def _static(model: Gearbox, maneuver: AbstractManeuver, t, rtol, atol, max_steps
 @overload
 def static_equilibrium(
     model: Gearbox, maneuver: AbstractManeuver, *, t: Float[ArrayLike, ""] = 0.0,
-    rtol: float = 1e-10, atol: float = 1e-10, max_steps: int = 50, throw: Literal[True] = True,
+    rtol: float = 1e-10, atol: float = 1e-10, max_steps: int = _NEWTON_STEPS,
+    throw: Literal[True] = True,
 ) -> Float[Array, " n"]: ...
 
 
 @overload
 def static_equilibrium(
     model: Gearbox, maneuver: AbstractManeuver, *, t: Float[ArrayLike, ""] = 0.0,
-    rtol: float = 1e-10, atol: float = 1e-10, max_steps: int = 50, throw: Literal[False],
+    rtol: float = 1e-10, atol: float = 1e-10, max_steps: int = _NEWTON_STEPS,
+    throw: Literal[False],
 ) -> tuple[Float[Array, " n"], RESULTS]: ...
 
 
@@ -280,7 +289,7 @@ def static_equilibrium(
     t: Float[ArrayLike, ""] = 0.0,
     rtol: float = 1e-10,
     atol: float = 1e-10,
-    max_steps: int = 50,
+    max_steps: int = _NEWTON_STEPS,
     throw: bool = True,
 ) -> Float[Array, " n"] | tuple[Float[Array, " n"], RESULTS]:
     r"""Static equilibrium under the mean loads at time `t` (Newton, docs/equations.md).
@@ -298,7 +307,8 @@ def static_equilibrium(
     - `model`, `maneuver`: the gearbox and the base motion.
     - `t`: time at which the maneuver's loads are taken, s.
     - `rtol`, `atol`: Newton tolerances (scaled units, above).
-    - `max_steps`: Newton iteration limit.
+    - `max_steps`: Newton iteration limit (200; a journal inside a bearing clearance needs
+      tens of steps, see `_NEWTON_STEPS`).
     - `throw`: raise (also under `jit`) when Newton did not converge; with `throw=False`
       nothing raises and the result code is returned with the solution.
 
@@ -358,7 +368,7 @@ def reduce_system(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> Reduced
     M = model.mass_matrix()
     K = model.stiffness_matrix()
     C = model.damping_matrix()
-    q_s, result = _static(model, maneuver, 0.0, 1e-10, 1e-10, 50)
+    q_s, result = _static(model, maneuver, 0.0, 1e-10, 1e-10, _NEWTON_STEPS)
     Mr = Phi.T @ M @ Phi
     Kr = Phi.T @ K @ Phi
     omega = model.basis_omega
