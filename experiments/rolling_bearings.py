@@ -170,7 +170,7 @@ def rig(mesh=0.04, duration=None, transient=None, clearances=(0.0, 6e-6, 30e-6))
                 msg = jg.result_message(jax.tree_util.tree_map(lambda x, i=i: x[i],
                                                                sw.responses.result))
                 rows.append([f"{c * 1e6:.0f}", f"{g:.1f}", f"failed: {msg}"]
-                            + [""] * (len(lines) + 2))
+                            + [""] * (len(lines) + 3))
                 continue
             amps = []
             for fl in lines.values():
@@ -184,12 +184,15 @@ def rig(mesh=0.04, duration=None, transient=None, clearances=(0.0, 6e-6, 30e-6))
             rows.append([f"{c * 1e6:.0f}", f"{g:.1f}"] + [f"{v:.3g}" for v in amps]
                         + [f"{float(sw.summary['casing_accel_x_rms'][i]):.3g}",
                            f"{float(sw.summary['center_distance_offset_mean'][i]) * 1e6:.3f}",
-                           f"{kr[0] / 1e6:.1f}"])
+                           f"{kr[0] / 1e6:.1f}", str(int(np.asarray(R.num_steps)[i]))])
         print(f"clearance {c * 1e6:.0f} µm: {time.perf_counter() - t1:.0f} s")
     head = ["clearance µm", "g"] + [f"{k} ({v:.0f} Hz) m/s²" for k, v in lines.items()] + [
-        "a_x rms m/s²", "Δa µm", "k_xx,1 MN/m"]
+        "a_x rms m/s²", "Δa µm", "k_xx,1 MN/m", "steps"]
+    st = base.settings
+    win = (kw.get("duration", st.duration), kw.get("transient", st.transient))
     text = (f"## Centrifuge rig with 6204 ball bearings: casing x acceleration lines "
-            f"(casing mesh {mesh * 1e3:.0f} mm)\n\n" + _table(head, rows)
+            f"(casing mesh {mesh * 1e3:.0f} mm, {win[0] * 1e3:.0f} ms window after "
+            f"{win[1] * 1e3:.0f} ms)\n\n" + _table(head, rows)
             + f"\n\ntotal {time.perf_counter() - t0:.0f} s (shared machine)")
     _write("rig", text, [r for r in rows], head)
 
@@ -271,6 +274,11 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("part", choices=["overload", "rig", "design", "all"])
     ap.add_argument("--mesh", type=float, default=0.04)
+    ap.add_argument("--duration", type=float, default=None,
+                    help="rig: kept window, s (default: the case's, 0.08)")
+    ap.add_argument("--transient", type=float, default=None,
+                    help="rig: discarded transient, s (default: the case's, 0.04)")
     a = ap.parse_args()
     for part in (["overload", "rig", "design"] if a.part == "all" else [a.part]):
-        {"overload": overload, "rig": rig, "design": design}[part](mesh=a.mesh)
+        kw = {"duration": a.duration, "transient": a.transient} if part == "rig" else {}
+        {"overload": overload, "rig": rig, "design": design}[part](mesh=a.mesh, **kw)

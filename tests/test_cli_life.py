@@ -3,10 +3,12 @@
 `bearing{i}_L10h`, `bearing{i}_L10r` and `bearing{i}_contact_stress_max` with their units,
 finite and equal to `jaxgear.summarize(response, model)`.
 
-The fast tests run the real command in-process on the centrifuge rig with its four 6204 ball
-bearings on rigid ground, with the solve replaced by a stand-in response of that model (the
-journals displaced into their bearings, so every bearing is loaded): they check the wiring
-from the model to the files, not the dynamics. The slow test runs the real solve.
+The fast tests check the file layer with a synthetic response and given life values. The
+slow tests run the real command in-process on the centrifuge rig with its four 6204 ball
+bearings on rigid ground: two with the solve replaced by a stand-in response of that model
+(the journals displaced into their bearings, so every bearing is loaded), which check the
+wiring from the model to the files, and one with the real solve. (The rolling-bearing model's
+build and the eager life metrics take longer than a fast test may.)
 """
 
 import csv
@@ -107,6 +109,7 @@ def _check_files(out, expected: list[dict], case):
     assert np.all((L > 1.0) & (L < 1e12))
 
 
+@pytest.mark.slow  # builds the rolling-bearing rig (~10 s quiet), the command's figures
 def test_run_writes_the_life_metrics(rig, tmp_path, monkeypatch, capsys):
     path, case, model = rig
     res = _stand_in(model)
@@ -120,6 +123,7 @@ def test_run_writes_the_life_metrics(rig, tmp_path, monkeypatch, capsys):
     np.testing.assert_allclose(float(out.splitlines()[1].split()[-1]), L, rtol=1e-3)
 
 
+@pytest.mark.slow  # as above
 def test_sweep_writes_the_life_metrics(rig, tmp_path, monkeypatch, capsys):
     path, case, model = rig
     overloads = (0.0, 10.0)
@@ -132,6 +136,40 @@ def test_sweep_writes_the_life_metrics(rig, tmp_path, monkeypatch, capsys):
     _cli(monkeypatch, tmp_path, capsys, model, "sweep", str(path), "--overloads", "0,10",
          "--out", "s", "--quiet")
     _check_files(tmp_path / "s", [jg.summarize(r, model) for r in rs], case)
+
+
+def test_summary_files_carry_given_life_metrics(tmp_path):
+    """summary_rows / write_summary_csv / response_to_xarray on a synthetic response whose
+    summary holds life metrics for bearings 2 and 4 (as for a model with two rolling
+    bearings): the columns follow the summary names, with their units, values round-trip."""
+    from jaxgear import cli
+
+    res = synthetic_response()
+    life = {"bearing2_L10h": 1234.5, "bearing2_L10r": 1100.25,
+            "bearing2_contact_stress_max": 1.5e9, "bearing4_L10h": 98765.0,
+            "bearing4_L10r": 87654.0, "bearing4_contact_stress_max": 0.9e9}
+    summary = {**jg.summarize(res), **{k: jnp.asarray(v) for k, v in life.items()}}
+    rows = jg.io.summary_rows(summary, [5.0])
+    jg.io.write_summary_csv(tmp_path / "summary.csv", rows)
+    with open(tmp_path / "summary.csv", newline="") as fh:
+        header, units, row = list(csv.reader(fh))
+    assert header == ["overload_g", *jg.SUMMARY_NAMES, *life]
+    assert units[-6:] == ["h", "h", "Pa", "h", "h", "Pa"]
+    assert [float(v) for v in row[-6:]] == list(life.values())
+    ds = jg.io.response_to_xarray(res, overload_g=5.0, summary=summary)
+    for k, v in life.items():
+        assert ds[k].attrs["units"] == LIFE_UNITS[k.split("_", 1)[1]]
+        assert float(ds[k].values[0]) == v
+    assert "bearing 4" in ds["bearing4_L10h"].attrs["long_name"]
+    # a summary without life metrics keeps the old layout; a row missing one is refused
+    assert list(jg.io.summary_rows(jg.summarize(res), [5.0])[0])[1:] == list(jg.SUMMARY_NAMES)
+    short = {k: v for k, v in rows[0].items() if k != "bearing2_L10r"}
+    with pytest.raises(ValueError, match="bearing2_L10r"):
+        jg.io.write_summary_csv(tmp_path / "bad.csv", [rows[0], short])
+    # the printed table ends with the shortest L10h
+    table = cli._table(jg.io.summary_rows(summary, [5.0]), [f"b{i}" for i in range(1, 5)])
+    head, body = table.splitlines()
+    assert head.endswith("L10h min [h]") and body.split()[-1] == "1234"
 
 
 def test_life_names_units_and_order():
