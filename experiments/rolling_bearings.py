@@ -12,7 +12,13 @@ Markdown summary `README.md` quoted in experiments/README.md):
 - `rig`: the centrifuge rig with four 6204 ball bearings at 0, 10, 20 and 30 g
   (`jaxgear.RotatingBase`, 7.8 m arm) for three operating clearances: 0, 6 µm (normal, CN)
   and 30 µm (large, C4): the line table of the casing x acceleration (mesh harmonics, the
-  ball-pass line Z f_c and the shaft lines) and the static radial stiffness.
+  ball-pass line Z f_c and the shaft lines) and the static radial stiffness, over the case's
+  80 ms window after 40 ms (`--duration`, `--transient` change it), with the solver steps.
+- `quicktry`: the README's rig quick try (level-flight overloads along x, 6 µm) looked at
+  closely: the casing RMS over the quick try's 10 ms window and over 160 ms, the 10 ms block
+  RMS (the modulation at the driven bearings' ball-pass frequency), the same at 10 g with
+  rtol 1e-7, and the driven bearings' stiffness along the mesh's line of action over one
+  ball pass at each overload.
 - `design`: the bearing design study with the variables a designer chooses: a continuous
   size factor `s` per shaft (every bearing dimension × s, C × s^1.8 ball / s^1.85 roller,
   C0 × s², mass × s³) and the clearance of each bearing, maximising the minimum L10h over
@@ -197,6 +203,63 @@ def rig(mesh=0.04, duration=None, transient=None, clearances=(0.0, 6e-6, 30e-6))
     _write("rig", text, [r for r in rows], head)
 
 
+def quicktry(mesh=0.04, gs=(0.0, 5.0, 7.5, 10.0, 12.5, 15.0, 20.0, 30.0)):
+    t0 = time.perf_counter()
+    model = jg.build(_coarse(jg.cases.centrifuge_rig(), mesh))
+    G = jg.G0
+
+    def blocks(a, fs):
+        nb = round(0.01 * fs)
+        return [float(np.sqrt(np.mean(a[k:k + nb] ** 2))) for k in range(0, a.size - nb + 1, nb)]
+
+    def run(m, g, **kw):
+        R = jax.tree_util.tree_map(np.asarray, jg.sweep(m, accel_g=jnp.asarray(g), **kw).responses)
+        return R.ts[0], R.accel_measurement[:, :, 0], np.asarray(R.num_steps)
+
+    rows = []
+    _, a10, _ = run(model, [0.0, 10.0, 20.0, 30.0], duration=0.01)  # the quick try
+    short = dict(zip((0.0, 10.0, 20.0, 30.0), np.sqrt(np.mean(a10**2, axis=1))))
+    ts, a, _ = run(model, list(gs), duration=0.16, transient=0.04)
+    fs = 1.0 / (ts[1] - ts[0])
+    for i, g in enumerate(gs):
+        b = blocks(a[i], fs)
+        rows.append([f"{g:g}", f"{short[g] / G:.4f} g" if g in short else "",
+                     f"{np.sqrt(np.mean(a[i] ** 2)) / G:.4f} g", f"{min(b):.3g}–{max(b):.3g}"])
+    # the solver tolerance at 10 g
+    case = _coarse(jg.cases.centrifuge_rig(), mesh)
+    tight = jg.build(dataclasses.replace(
+        case, settings=dataclasses.replace(case.settings, rtol=1e-7, atol=1e-9)))
+    _, a1, n1 = run(model, [10.0], duration=0.16, transient=0.04)
+    _, a2, n2 = run(tight, [10.0], duration=0.16, transient=0.04)
+    r1, r2 = (float(np.sqrt(np.mean(x**2))) for x in (a1, a2))
+    # the stiffness of the driven bearings along the line of action over one ball pass
+    md = np.asarray(model.mesh_dofs)
+    b3 = model.bearings[2]
+    Tbp = 2 * math.pi / (b3.n_elements * abs(float(b3.cage_speed)))
+    kt = eqx.filter_jit(lambda b, x, t: jax.jacfwd(lambda x: b.force(x, jnp.zeros(6), t))(x))
+    krows = []
+    for g in gs:
+        q = jg.static_equilibrium(model, jg.LevelFlight(g * G))
+        Fm = np.asarray(model.mesh.static_force(q[md]))[:2]
+        n = Fm / np.linalg.norm(Fm)
+        x, _ = b3.relative(q, jnp.zeros_like(q))
+        F = np.asarray(b3.force(x, jnp.zeros(6), 0.0))[:2]
+        k = np.array([n @ np.asarray(kt(b3, x, t))[:2, :2] @ n
+                      for t in np.linspace(0.0, Tbp, 33)[:-1]]) / 1e6
+        krows.append([f"{g:g}", f"{math.degrees(math.atan2(F[1], F[0])):.1f}",
+                      f"{math.degrees(math.atan2(n[1], n[0])):.1f}", f"{k.mean():.1f}",
+                      f"±{50 * (k.max() - k.min()) / k.mean():.1f} %"])
+    text = ("## Rig quick try (level flight, 6 µm): casing x acceleration RMS\n\n"
+            + _table(["g", "RMS 10 ms window", "RMS 160 ms window", "10 ms block RMS m/s²"], rows)
+            + f"\n\n10 g, 160 ms: rtol 1e-5 {r1:.6g} m/s² ({int(n1[0])} steps), rtol 1e-7 "
+            f"{r2:.6g} m/s² ({int(n2[0])} steps), time histories differ by "
+            f"{float(np.sqrt(np.mean((a1 - a2) ** 2))) / r2:.1e} of the RMS\n\n"
+            + _table(["g", "bearing 3 load °", "mesh force on pinion °", "k along LoA MN/m",
+                      "modulation"], krows)
+            + f"\n\ntotal {time.perf_counter() - t0:.0f} s (shared machine)")
+    _write("quicktry", text)
+
+
 # ------------------------------------------------------------------------------ design
 def _scaled(b, s, C_exp):
     """Bearing `b` with every dimension × s, C × s^C_exp, C0 × s² (geometric similarity)."""
@@ -272,7 +335,7 @@ def design(mesh=0.04, steps=40, lr=0.05, mass_weight=0.5):
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("part", choices=["overload", "rig", "design", "all"])
+    ap.add_argument("part", choices=["overload", "rig", "quicktry", "design", "all"])
     ap.add_argument("--mesh", type=float, default=0.04)
     ap.add_argument("--duration", type=float, default=None,
                     help="rig: kept window, s (default: the case's, 0.08)")
@@ -281,4 +344,5 @@ if __name__ == "__main__":
     a = ap.parse_args()
     for part in (["overload", "rig", "design"] if a.part == "all" else [a.part]):
         kw = {"duration": a.duration, "transient": a.transient} if part == "rig" else {}
-        {"overload": overload, "rig": rig, "design": design}[part](mesh=a.mesh, **kw)
+        {"overload": overload, "rig": rig, "quicktry": quicktry,
+         "design": design}[part](mesh=a.mesh, **kw)
