@@ -184,7 +184,8 @@ def test_life_names_units_and_order():
         assert jg.io.summary_label(n).startswith("bearing 3 ")
 
 
-@pytest.mark.slow  # one real solve of the rolling-bearing rig, compile included
+@pytest.mark.slow  # one real solve of the rolling-bearing rig, compile included (315 s under
+# load 12-17 on the shared 2-core machine; not timed on a quiet one)
 def test_run_life_metrics_of_a_real_solve(rig, tmp_path, monkeypatch, capsys):
     path, case, model = rig
     from jaxgear import cli, io
@@ -194,6 +195,8 @@ def test_run_life_metrics_of_a_real_solve(rig, tmp_path, monkeypatch, capsys):
     args = ["--duration", "0.005", "--transient", "0.005"]
     assert cli.main(["run", str(path), "--overload", "10", "--out", "o", "--quiet", *args]) == 0
     st = case.settings
+    # throw=False as the command does: the same compiled program (one compilation)
     res = jg.simulate(model, jg.LevelFlight(10 * jg.G0), duration=0.005, transient=0.005,
-                      sample_rate=st.sample_rate)
+                      sample_rate=st.sample_rate, throw=False)
+    assert res.result == jg.RESULTS.successful
     _check_files(tmp_path / "o", [jg.summarize(res, model)], case)
