@@ -516,7 +516,9 @@ def summarize(res: Response, model: Gearbox | None = None, *,
       its rolling-element bearings follow the summary names (`bearing{i}_L10h`,
       `bearing{i}_L10r`, `bearing{i}_contact_stress_max`; `jaxgear.life_metrics`,
       docs/bearings.md#life). Linear bearings have none. For a gear train it also names
-      the by-name bearing metrics (below).
+      the by-name bearing metrics (below), the life metrics included
+      (`bearing_<name>_L10h`, `bearing_<name>_L10r`, `bearing_<name>_contact_stress_max`,
+      after the numbered ones).
     - `bearing_names`: the bearing names of a gear train's response, in bearing order: then
       the per-bearing metrics come a second time, named by bearing,
       `bearing_<name>_radial_mean` etc. (:func:`summary_names`, docs/gear-trains.md#outputs).
@@ -572,5 +574,10 @@ def summarize(res: Response, model: Gearbox | None = None, *,
     if model is not None:
         from .life import life_metrics
 
-        summary.update(life_metrics(model, res))
+        life = life_metrics(model, res)
+        summary.update(life)
+        # a gear train: the life metrics once more by bearing name (bearing_<name>_L10h, ...)
+        for i, bn in enumerate(bearing_names, start=1):
+            summary.update({_per_bearing(bn, k.removeprefix(f"bearing{i}_")): v
+                            for k, v in life.items() if k.startswith(f"bearing{i}_")})
     return summary

@@ -51,7 +51,12 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from .maneuver import LevelFlight
-from .metrics import SUMMARY_NAMES, amplitude_spectrum, summarize
+from .metrics import (
+    amplitude_spectrum,
+    model_bearing_names,
+    model_summary_names,
+    summarize,
+)
 from .sampling import (
     Distribution,
     LogNormal,
@@ -72,6 +77,7 @@ __all__ = [
     "StudyResult",
     "StudySpec",
     "as_float32",
+    "model_metrics",
     "open_study",
     "parameter_range",
     "read_spec",
@@ -230,8 +236,53 @@ def _check_support(name: str, dist: Distribution, rng: tuple, where: str) -> Non
 # ----------------------------------------------------------------------------- evaluation
 
 
+_LIFE_METRICS = ("L10h", "L10r", "contact_stress_max")  # jaxgear.life_metrics, per bearing
+_LIFE_UNITS = {"L10h": "h", "L10r": "h", "contact_stress_max": "Pa"}
+
+
+def model_metrics(model) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The summary metrics a study of the gearbox `model` keeps by default, and the life
+    metrics it can keep on request.
+
+    The default is every summary name of the model (:func:`jaxgear.metrics.model_summary_names`:
+    for a gear train, the per-mesh `mesh_<name>_...` and the by-name `bearing_<name>_...`
+    metrics too; for the four-bearing built-in cases, `jaxgear.SUMMARY_NAMES`). The life
+    metrics of its rolling bearings (`bearing{i}_L10h`, `_L10r`, `_contact_stress_max`, and
+    for a gear train `bearing_<name>_L10h`, ...; :func:`jaxgear.life_metrics`) are evaluated
+    only when asked for.
+
+    **Returns:** `(default, life)`, tuples of names.
+    """
+    from .gearbox import model_bearings
+    from .rolling import RollingBearing
+
+    names = model_bearing_names(model)
+    life = []
+    for i, b in enumerate(model_bearings(model), start=1):
+        if isinstance(b, RollingBearing):
+            life += [f"bearing{i}_{k}" for k in _LIFE_METRICS]
+    for i, b in enumerate(model_bearings(model), start=1):
+        if names and isinstance(b, RollingBearing):
+            life += [f"bearing_{names[i - 1]}_{k}" for k in _LIFE_METRICS]
+    return model_summary_names(model), tuple(life)
+
+
+def _metric_units(name: str) -> str | None:
+    """The unit of a study metric (`jaxgear.io.summary_units`; the life metrics'), or None."""
+    from .io import summary_units
+
+    try:
+        return summary_units(name)
+    except ValueError:
+        pass
+    for k, u in _LIFE_UNITS.items():
+        if name.startswith("bearing") and name.endswith("_" + k):
+            return u
+    return None
+
+
 def _gearbox_case(shared, group):
-    model, setters_key, metrics, spectra, settings = shared
+    model, setters_key, metrics, spectra, settings, bearing_names, life = shared
     values, man = group
     setters = dict(setters_key)
 
@@ -242,7 +293,8 @@ def _gearbox_case(shared, group):
         from .solve import simulate
 
         res = simulate(mo, ma, throw=False, **dict(settings))
-        summ = summarize(res)
+        # a gear train's by-name bearing metrics; the life metrics only when asked for
+        summ = summarize(res, mo if life else None, bearing_names=bearing_names)
         out = {k: summ[k] for k in metrics}
         code = jnp.asarray(jax.tree_util.tree_leaves(res.result)[0])
         sig = {"dte": res.mesh["dte"], "casing_accel_x": res.accel_measurement[:, 0],
@@ -411,8 +463,11 @@ def study(
     - `n`: number of sampled cases.
     - `store`: path of the netCDF store (created, or resumed when it holds this study).
     - `overloads_g`: level-flight overloads along body x, g (each case runs at each; gravity on).
-    - `metrics`: summary metrics kept (default every `jaxgear.SUMMARY_NAMES`, or the
-      FunctionModel's).
+    - `metrics`: summary metrics kept (default every summary name of the model,
+      :func:`model_metrics`: `jaxgear.SUMMARY_NAMES` for the four-bearing built-in cases,
+      with a gear train's per-mesh and by-name per-bearing metrics; or the FunctionModel's).
+      The life metrics of rolling bearings (`bearing{i}_L10h`, `bearing_<name>_L10h`, ...)
+      are kept when named here.
     - `spectra`: signals whose one-sided amplitude spectra are kept per case (`SPECTRA`).
     - `chunk_size`: cases per chunk (the memory bound: one chunk of responses at a time).
     - `method`, `seed`: sampling (`"lhs"` or `"random"`; :func:`jaxgear.sampling.sample`).
@@ -452,12 +507,16 @@ def study(
         raise ValueError(f"study: overloads_g={overloads_g!r} must be a non-empty list of "
                          "finite overloads (g)")
     is_fn = isinstance(model, FunctionModel)
-    avail = model.metrics if is_fn else SUMMARY_NAMES
-    metrics = tuple(avail if metrics is None else metrics)
+    if is_fn:
+        default, life_names = model.metrics, ()
+    else:
+        default, life_names = model_metrics(model)
+    avail = (*default, *life_names)
+    metrics = tuple(default if metrics is None else metrics)
     unknown = [m for m in metrics if m not in avail]
     if unknown or not metrics:
         raise ValueError(f"study: metrics {unknown or '[]'} unknown; expected names of "
-                         f"{'the model' if is_fn else 'jaxgear.SUMMARY_NAMES'}")
+                         f"{'the model' if is_fn else 'the model summary (jaxgear.study.model_metrics)'}")
     spectra = tuple(spectra)
     sp_avail = model.spectra if is_fn else SPECTRA
     bad = [s for s in spectra if s not in sp_avail]
@@ -554,7 +613,8 @@ def study(
     else:
         setters_key = _Setters(tuple((nm, setters[nm]) for nm in names))
         fn = _gearbox_case
-        shared = (model, setters_key, metrics, spectra, tuple(sorted(settings.items())))
+        shared = (model, setters_key, metrics, spectra, tuple(sorted(settings.items())),
+                  model_bearing_names(model), any(m in life_names for m in metrics))
 
     def run_chunk(c):
         lo, hi = c * chunk_size, min(n, (c + 1) * chunk_size)
@@ -685,10 +745,9 @@ def _create_store(path, fingerprint, spec, P, og, metrics, spectra, freqs, n_chu
         for nm in metrics:
             v = f.create_variable(nm, ("case", "maneuver"), dtype="f8", fillvalue=np.nan)
             v[...] = np.full((n, k), np.nan)
-            if nm in SUMMARY_NAMES:
-                from .io import summary_units
-
-                v.attrs["units"] = summary_units(nm)
+            unit = _metric_units(nm)
+            if unit is not None:
+                v.attrs["units"] = unit
         for nm in spectra:
             v = f.create_variable(f"{nm}_spectrum", ("case", "maneuver", "frequency"),
                                   dtype="f8", fillvalue=np.nan, chunks=(1, k, freqs.size))
@@ -714,8 +773,8 @@ _PARAM_KEYS = {"distribution", "unit", "low", "high", "mean", "std", "median", "
 class StudySpec:
     """A study specification read from TOML by :func:`read_spec` (SI inside).
 
-    **Fields:** `case` (a :class:`jaxgear.Case`), `parameters` (name → distribution, SI),
-    `n`, `store` (path), `overloads_g`, `metrics` (or None), `spectra`, `chunk_size`,
+    **Fields:** `case` (a :class:`jaxgear.Case`, or a :class:`jaxgear.Train`), `parameters`
+    (name → distribution, SI), `n`, `store` (path), `overloads_g`, `metrics` (or None), `spectra`, `chunk_size`,
     `method`, `seed`, `settings` (`duration`, `transient`, `sample_rate` given), `devices`,
     `group_size`, `source` (the spec file).
     """
@@ -778,8 +837,8 @@ def as_float32(model):
 def read_spec(path: str | os.PathLike) -> StudySpec:
     """Read and validate a study specification (TOML; layout in docs/scale-out.md).
 
-    The `[study]` table names the case (a built-in name or a case file, relative to the spec
-    file), the overloads, `n`, `chunk_size`, `method`, `seed`, the `store` (relative to the
+    The `[study]` table names the case (a built-in case or gear train, `jaxgear.cases.TRAINS`,
+    or a case or gear-train file, relative to the spec file), the overloads, `n`, `chunk_size`, `method`, `seed`, the `store` (relative to the
     spec file) and optional `metrics`, `spectra`, `mesh_size_mm`, `duration_s`,
     `transient_s`, `sample_rate_Hz`, `devices`, `group_size`; each `[parameters."NAME"]`
     table gives a `distribution` with its numbers and an optional `unit` (`um`, `mm`, `deg`,
@@ -791,7 +850,7 @@ def read_spec(path: str | os.PathLike) -> StudySpec:
 
     from . import cases as _cases
     from .case import CaseError
-    from .casefile import UNITS, load_case
+    from .casefile import UNITS
     from .sampling import distribution_from_dict
 
     path = pathlib.Path(path)
@@ -821,13 +880,16 @@ def read_spec(path: str | os.PathLike) -> StudySpec:
     try:
         if name in _cases.BUILTIN:
             case = _cases.get(name)
+        elif name in _cases.TRAINS:  # a built-in gear train (docs/gear-trains.md)
+            case = _cases.TRAINS[name]()
         elif (path.parent / name).is_file():
-            case = load_case(path.parent / name)
+            case = _load_case_or_train(path.parent / name)
         else:
             raise FileNotFoundError(name)
     except FileNotFoundError:
         raise ValueError(f"{src}: study.case = {name!r} is neither a built-in case "
-                         f"({sorted(_cases.BUILTIN)}) nor a case file") from None
+                         f"({sorted(_cases.BUILTIN) + sorted(_cases.TRAINS)}) nor a case "
+                         "file") from None
     except CaseError as e:
         raise ValueError(f"{src}: study.case: {e}") from None
     if "mesh_size_mm" in st:
@@ -896,6 +958,20 @@ def read_spec(path: str | os.PathLike) -> StudySpec:
         spectra=tuple(st.get("spectra") or ()), chunk_size=_int("chunk_size", 64),
         method=method, seed=_int("seed", 0, lo=0), settings=settings,
         devices=_int("devices", None), group_size=_int("group_size", None), source=src)
+
+
+def _load_case_or_train(path: pathlib.Path):
+    """A case file, or a gear-train file (one with `[[meshes]]`, docs/gear-trains.md)."""
+    import tomllib
+
+    from .casefile import load_case, load_train
+
+    try:
+        with open(path, "rb") as fh:
+            is_train = "meshes" in tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError):
+        is_train = False  # load_case reports it
+    return load_train(path) if is_train else load_case(path)
 
 
 def report(result: StudyResult, metrics: Sequence[str], *, quantiles=(0.05, 0.5, 0.95),

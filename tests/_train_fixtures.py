@@ -76,3 +76,21 @@ def two_stage_train(*, teeth=(23, 57, 25, 50), **kw) -> Train:
         "outputs": (Output("pad", "output"),)}
     args.update(kw)
     return Train(**args)
+
+
+def rolling_idler_train(**kw) -> Train:
+    """`idler_train` on the AGB's catalogue rolling-element bearings (`jg.cases.agb`): 6208 +
+    NU208 on the input, NU210 + 6210 on the idler and on the output; rigid ground."""
+    case = jg.cases.agb()
+    args = {"bearings": (*bearings(case, "input", "in", slice(0, 2)),
+                         *bearings(case, "idler", "i"), *bearings(case, "output", "o"))}
+    args.update(kw)
+    return idler_train(**args)
+
+
+def idler_box_casing(mesh_size=0.04):
+    """A coarse box casing (the AGB's, grown to hold `idler_train`'s three shafts at its default
+    position angles 0 and 60 deg), one bore per bearing."""
+    return dataclasses.replace(jg.cases.agb_linear().casing, center=(0.125, 0.06, 0.08),
+                               size=(0.42, 0.38, 0.16),
+                               bore_radii=(0.04, 0.04) + (0.045,) * 4, mesh_size=mesh_size)

@@ -13,7 +13,11 @@ test rig.
   recorded (`experiments/rolling_bearings.py`, `experiments/shaft_design.py --case
   agb_rolling`).
 
-Each factory returns a :class:`jaxgear.Case`. The same cases ship as TOML files beside this
+- `TRAINS`: the built-in gear trains (docs/gear-trains.md), each a :class:`jaxgear.Train`:
+  `accessory_train` (linear bearings, the recorded train results) and
+  `accessory_train_rolling` (the same train on catalogue rolling-element bearings).
+
+Each factory in `BUILTIN` returns a :class:`jaxgear.Case`. The same cases ship as TOML files beside this
 module (`NAME.toml` for every name in `BUILTIN`), written by `save_case` (`jaxgear cases --save
 jaxgear/cases`) and checked in the tests to load back equal.
 """
@@ -22,10 +26,10 @@ import dataclasses
 
 from ._agb import agb, agb_linear
 from ._rig import centrifuge_rig, centrifuge_rig_linear
-from ._train import accessory_train
+from ._train import accessory_train, accessory_train_rolling
 
 #: built-in gear trains (jaxgear.Train; docs/gear-trains.md), apart from BUILTIN's two-shaft cases
-TRAINS = {"accessory_train": accessory_train}
+TRAINS = {"accessory_train": accessory_train, "accessory_train_rolling": accessory_train_rolling}
 
 
 def agb_rolling():

@@ -9,6 +9,9 @@ and its bearing rates. An idler between the input and the output pad bends the t
 with the reason beside it. Linear bearings (constant 6×6 springs, as `agb_linear`), on rigid
 ground: the train's case has no casing, so that its overload sweep and benchmark measure the
 train itself (a flexible casing with one bore per bearing works for trains too).
+
+`accessory_train_rolling` is the same train on catalogue rolling-element bearings sized to the
+journals (one reason each in `_rolling_bearings`), also on rigid ground.
 """
 
 from __future__ import annotations
@@ -16,11 +19,11 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from ..case import Node, RigidCasing, Shaft
+from ..case import BallBearing, Node, RigidCasing, RollerBearing, Shaft
 from ..train import Gear, Output, Train, TrainMesh, TrainShaft
 from ._agb import MM, STEEL, agb_linear, annulus_disk
 
-__all__ = ["accessory_train"]
+__all__ = ["accessory_train", "accessory_train_rolling"]
 
 
 def _train_shaft(s: Shaft, name: str, gear: str, **kw) -> TrainShaft:
@@ -30,7 +33,54 @@ def _train_shaft(s: Shaft, name: str, gear: str, **kw) -> TrainShaft:
 
 
 def accessory_train() -> Train:
-    """Input (the AGB pinion shaft, 23 teeth) → idler (41 teeth) → output pad (57 teeth)."""
+    """Input (the AGB pinion shaft, 23 teeth) → idler (41 teeth) → output pad (57 teeth), on
+    the AGB's linear bearings."""
+    return _accessory(None, "accessory_train", "")
+
+
+def _rolling_bearings():
+    """The catalogue rolling-element bearings of `accessory_train_rolling`, one reason each.
+    Operating clearances as in `agb` (about half the ISO 5753-1 Group N mid value: 10 µm
+    ball, 20 µm roller)."""
+    def ball(name, shaft, node, d):
+        return BallBearing(name=name, shaft=shaft, shaft_node=node, casing_node=name,
+                           designation=d, clearance=10e-6)
+
+    def roller(name, shaft, node, d):
+        return RollerBearing(name=name, shaft=shaft, shaft_node=node, casing_node=name,
+                             designation=d, clearance=20e-6)
+
+    return (
+        # the input is the AGB's driving shaft with the same pinion and mesh load: the AGB's
+        # 6208 (40 mm journal) locates it and takes the helix's axial load at the input end
+        ball("input_front", "input", "bearing1", "6208"),
+        # and its NU208 floats the other end (same OD, 1.9x the 6208's C)
+        roller("input_rear", "input", "bearing2", "NU208"),
+        # the idler carries the vector sum of its two mesh forces (about 1.9 x one mesh's at
+        # the 40 deg bend) and no net axial load (its two helix forces cancel): the NU210,
+        # the largest C on a 50 mm journal in the catalogue, at the free end
+        roller("idler_front", "idler", "bearing3", "NU210"),
+        # and a 63-series ball on the same 50 mm journal to locate it axially (C 65 kN, 1.75x
+        # the 6210's), the axial location taking only the small net thrust
+        ball("idler_rear", "idler", "bearing4", "6310"),
+        # the pad is the AGB's driven shaft with the same mesh load: its NU210 floats the
+        # free end ...
+        roller("pad_front", "pad", "bearing3", "NU210"),
+        # ... and its 6210 (50 mm journal) locates the output end and takes the helix's thrust
+        ball("pad_rear", "pad", "bearing4", "6210"),
+    )
+
+
+def accessory_train_rolling() -> Train:
+    """`accessory_train` on catalogue rolling-element bearings sized to its journals: 6208 +
+    NU208 (input), NU210 + 6310 (idler), NU210 + 6210 (pad); docs/gear-trains.md."""
+    return _accessory(_rolling_bearings(), "accessory_train_rolling",
+                      " Rolling bearings: 6208 + NU208 (input), NU210 + 6310 (idler), "
+                      "NU210 + 6210 (pad).")
+
+
+def _accessory(rolling, name: str, note: str) -> Train:
+    """The accessory train on the AGB's linear bearings (`rolling` None) or on `rolling`."""
     case = agb_linear()
     gp = case.gear_pair
     cos_b = math.cos(gp.helix_angle)
@@ -79,9 +129,13 @@ def accessory_train() -> Train:
     bearings = (brg(b[0], "input", "input_front"), brg(b[1], "input", "input_rear"),
                 brg(b[2], "idler", "idler_front"), brg(b[3], "idler", "idler_rear"),
                 brg(b[2], "pad", "pad_front"), brg(b[3], "pad", "pad_rear"))
+    if rolling is not None:  # the same names, shafts, nodes and (rigid-ground) seats
+        assert [(r.name, r.shaft, r.shaft_node) for r in rolling] == [
+            (x.name, x.shaft, x.shaft_node) for x in bearings]
+        bearings = rolling
     return Train(
-        name="accessory_train",
-        description=__doc__.strip().splitlines()[0],
+        name=name,
+        description=__doc__.strip().splitlines()[0] + note,
         shafts=shafts,
         meshes=meshes,
         bearings=bearings,
