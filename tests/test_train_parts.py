@@ -48,6 +48,15 @@ def _with_te(train):
 
 @pytest.fixture(scope="module")
 def rolling_model():
+    """The rolling-bearing idler train without TE (the hand statics take the mesh outputs at
+    the static state)."""
+    return build_train(rolling_idler_train())
+
+
+@pytest.fixture(scope="module")
+def rolling_model_te(rolling_model):
+    """The same with the AGB's TE on both meshes (the dynamic tests; the bearings' compiled
+    linearisations are those of `rolling_model`'s build)."""
     return build_train(_with_te(rolling_idler_train()))
 
 
@@ -99,10 +108,10 @@ def test_study_metrics_of_a_train(tmp_path):
 
 @pytest.mark.slow
 def test_rolling_train_lives_by_bearing_name(rolling_model, tmp_path):
-    """A response with every journal pushed 30 µm off centre (constant state, cages turning):
-    the life metrics come numbered and by bearing name, one value under two names; the
-    ISO 281 life of a roller bearing by hand; the bearings' speeds are their shafts'.
-    Measured 25-35 s (the rolling train's build: a compile per bearing size)."""
+    """A response with every journal pushed 30 µm off centre and given bearing loads: the
+    life metrics come numbered and by bearing name, one value under two names; the ISO 281
+    life of a roller bearing by hand; the bearings' speeds are their shafts'. Measured 35 s
+    with the build (a compile per bearing size), 25 s more on a loaded machine."""
     import _synthetic as syn
 
     from jaxgear.study import model_metrics, study
@@ -122,12 +131,15 @@ def test_rolling_train_lives_by_bearing_name(rolling_model, tmp_path):
         th = 0.7 * i  # a different direction per bearing
         q0[np.asarray(b.shaft_dofs[:2])] = 30e-6 * np.array([math.cos(th), math.sin(th)])
     base = syn.response()
-    ts = base.ts
-    import jax
-
-    loads = np.stack([np.asarray(jax.vmap(lambda t, b=b: b.force(
-        jnp.asarray(q0[np.asarray(b.shaft_dofs)]), jnp.zeros(6), t))(ts)) for b in bs], axis=1)
+    ts = np.asarray(base.ts)
     T = ts.shape[0]
+    # radial loads of 10-30 kN with a 10 % ripple at the mesh frequency (the ISO 281 life
+    # takes the loads; the element-load life and the contact stress the journal state)
+    loads = np.zeros((T, 6, 6))
+    ripple = 1.0 + 0.1 * np.sin(2 * np.pi * syn.F_MESH * ts)
+    for i in range(6):
+        loads[:, i, 0] = (10e3 + 4e3 * i) * math.cos(0.7 * i) * ripple
+        loads[:, i, 1] = (10e3 + 4e3 * i) * math.sin(0.7 * i) * ripple
     res = dataclasses.replace(base, q=jnp.tile(q0, (T, 1)), qdot=jnp.zeros((T, n)),
                               q_static=jnp.asarray(q0), bearing_loads=jnp.asarray(loads),
                               extra_meshes=(base.mesh,), mesh_names=("m1", "m2"),
@@ -146,7 +158,7 @@ def test_rolling_train_lives_by_bearing_name(rolling_model, tmp_path):
     Fr = np.hypot(loads[:, 2, 0], loads[:, 2, 1])
     Pm = np.mean(Fr**p) ** (1.0 / p)
     rpm = abs(spin[1]) * 60.0 / (2.0 * math.pi)
-    assert names[2] == "i_bearing3" and Fr.min() > 1e3
+    assert names[2] == "i_bearing3"
     assert float(out["bearing_i_bearing3_L10h"]) == pytest.approx(
         1e6 * (73.5e3 / Pm) ** p / (60.0 * rpm), rel=1e-9)
     # a study accepts the by-name life metrics and refuses an unknown bearing before writing
@@ -235,18 +247,17 @@ SIM = {"duration": 0.012, "transient": 0.004}
 
 
 @pytest.fixture(scope="module")
-def rolling_response(rolling_model):
-    return jg.simulate(rolling_model, LEVEL, **SIM)
+def rolling_response(rolling_model_te):
+    return jg.simulate(rolling_model_te, LEVEL, **SIM)
 
 
 @pytest.mark.slow
-def test_rolling_idler_simulates_and_summarises_by_name(rolling_model, rolling_static,
-                                                        rolling_response):
+def test_rolling_idler_simulates_and_summarises_by_name(rolling_model_te, rolling_response):
     """The dynamic response of the rolling-bearing train: per-mesh and by-name per-bearing
     summaries, lives by name equal to the numbered ones, and the window's lives close to the
     static ones (the mean equivalent load is the static load plus small vibration: 2 %).
     Measured 60 s (simulate compile)."""
-    model, res = rolling_model, rolling_response
+    model, res = rolling_model_te, rolling_response
     out = jg.summarize(res, model)
     names = [b.name for b in model.bearings]
     assert set(model_summary_names(model)) <= set(out)
@@ -266,14 +277,14 @@ def test_rolling_idler_simulates_and_summarises_by_name(rolling_model, rolling_s
 
 @pytest.mark.slow
 def test_study_of_a_rolling_train_keeps_per_mesh_and_by_name_metrics(
-        rolling_model, rolling_response, tmp_path):
+        rolling_model_te, rolling_response, tmp_path):
     """`jg.study` of the train: each case's summary carries the per-mesh and by-name
     per-bearing metrics (and the lives by name, asked for); with the one parameter held at its
     model value (a 1e-9 wide range) every stored metric equals the direct simulation's
     summary. Measured 70 s (two cases, one batched compile)."""
     from jaxgear.study import model_metrics, study
 
-    model = rolling_model
+    model = rolling_model_te
     default, life = model_metrics(model)
     assert "mesh_m2_force_normal_mean" in default and "bearing_i_bearing3_radial_mean" in default
     z = float(jg.sensitivity.get_parameters(model, LEVEL, ["mesh_m2.damping_ratio"])[
