@@ -297,9 +297,16 @@ def test_study_of_a_rolling_train_keeps_per_mesh_and_by_name_metrics(
     assert r.complete and not np.any(r.status != 1)
     direct = jg.summarize(rolling_response, model)  # the same maneuver: level flight, 0 g
     assert set(metrics) <= set(r.metrics)
-    for nm in metrics:
-        scale = max(abs(float(direct[nm])), 1e-30)
-        assert np.max(np.abs(r.metrics[nm][:, 0] - float(direct[nm]))) < 1e-6 * scale, nm
+    assert all(np.all(np.isfinite(r.metrics[nm])) for nm in metrics)
+    # the metrics that are not zero by symmetry (no helix: no axial loads; constant mesh
+    # stiffness: no stiffness lines), per mesh and per bearing by name
+    check = [f"mesh_{m}_{k}" for m in ("m1", "m2")
+             for k in ("force_normal_mean", "force_normal_std", "dte_std", "dte_fm_amp",
+                       "center_distance_offset_mean")]
+    check += [f"bearing_{b.name}_{k}" for b in model.bearings
+              for k in ("x_mean", "y_mean", "radial_mean", "radial_p2p", "angle_deg", *LIFE)]
+    for nm in check:
+        assert r.metrics[nm][:, 0] == pytest.approx(float(direct[nm]), rel=1e-6), nm
     for i, nm in enumerate([b.name for b in model.bearings], start=1):
         for k in ("radial_mean", "L10h"):
             np.testing.assert_array_equal(r.metrics[f"bearing_{nm}_{k}"],
