@@ -515,8 +515,8 @@ def study(
     metrics = tuple(default if metrics is None else metrics)
     unknown = [m for m in metrics if m not in avail]
     if unknown or not metrics:
-        raise ValueError(f"study: metrics {unknown or '[]'} unknown; expected names of "
-                         f"{'the model' if is_fn else 'the model summary (jaxgear.study.model_metrics)'}")
+        what = "the model" if is_fn else "the model's summary (model_metrics in jaxgear.study)"
+        raise ValueError(f"study: metrics {unknown or '[]'} unknown; expected names of {what}")
     spectra = tuple(spectra)
     sp_avail = model.spectra if is_fn else SPECTRA
     bad = [s for s in spectra if s not in sp_avail]

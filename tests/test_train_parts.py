@@ -48,15 +48,6 @@ def _with_te(train):
 
 @pytest.fixture(scope="module")
 def rolling_model():
-    """The rolling-bearing idler train without TE (the hand statics take the mesh outputs at
-    the static state)."""
-    return build_train(rolling_idler_train())
-
-
-@pytest.fixture(scope="module")
-def rolling_model_te(rolling_model):
-    """The same with the AGB's TE on both meshes (the dynamic tests; the bearings' compiled
-    linearisations are those of `rolling_model`'s build)."""
     return build_train(_with_te(rolling_idler_train()))
 
 
@@ -176,7 +167,11 @@ def _bearing_force(b, q):
 
 
 def _mesh_out(model, q, k, name):
+    """Mesh output `name` of mesh k at the state q, without the TE (the static equilibrium's
+    mean mesh: its force is the mean mesh force)."""
     el, dofs = model.meshes[k], np.asarray(model.meshes_dofs[k])
+    el = eqx.tree_at(lambda e: e.mesh.error.amplitudes, el,
+                     jnp.zeros_like(el.mesh.error.amplitudes))
     return float(el.outputs(0.0, q[dofs], np.zeros(12))[name])
 
 
@@ -247,17 +242,17 @@ SIM = {"duration": 0.012, "transient": 0.004}
 
 
 @pytest.fixture(scope="module")
-def rolling_response(rolling_model_te):
-    return jg.simulate(rolling_model_te, LEVEL, **SIM)
+def rolling_response(rolling_model):
+    return jg.simulate(rolling_model, LEVEL, **SIM)
 
 
 @pytest.mark.slow
-def test_rolling_idler_simulates_and_summarises_by_name(rolling_model_te, rolling_response):
+def test_rolling_idler_simulates_and_summarises_by_name(rolling_model, rolling_response):
     """The dynamic response of the rolling-bearing train: per-mesh and by-name per-bearing
     summaries, lives by name equal to the numbered ones, and the window's lives close to the
     static ones (the mean equivalent load is the static load plus small vibration: 2 %).
     Measured 60 s (simulate compile)."""
-    model, res = rolling_model_te, rolling_response
+    model, res = rolling_model, rolling_response
     out = jg.summarize(res, model)
     names = [b.name for b in model.bearings]
     assert set(model_summary_names(model)) <= set(out)
@@ -277,14 +272,14 @@ def test_rolling_idler_simulates_and_summarises_by_name(rolling_model_te, rollin
 
 @pytest.mark.slow
 def test_study_of_a_rolling_train_keeps_per_mesh_and_by_name_metrics(
-        rolling_model_te, rolling_response, tmp_path):
+        rolling_model, rolling_response, tmp_path):
     """`jg.study` of the train: each case's summary carries the per-mesh and by-name
     per-bearing metrics (and the lives by name, asked for); with the one parameter held at its
     model value (a 1e-9 wide range) every stored metric equals the direct simulation's
     summary. Measured 70 s (two cases, one batched compile)."""
     from jaxgear.study import model_metrics, study
 
-    model = rolling_model_te
+    model = rolling_model
     default, life = model_metrics(model)
     assert "mesh_m2_force_normal_mean" in default and "bearing_i_bearing3_radial_mean" in default
     z = float(jg.sensitivity.get_parameters(model, LEVEL, ["mesh_m2.damping_ratio"])[
@@ -329,7 +324,7 @@ def test_train_on_a_flexible_casing_bores_balance_and_stiff_limit(box_model):
     force at each bore is the load its bearing puts on it (zero at the measurement node), the
     hand statics hold, and scaling the casing's modulus by s = 10, 100, 1000 brings the shafts'
     static displacements to the rigid-ground ones as 1/s: the misfit (largest shaft translation
-    difference over the largest translation) falls 10x per decade within 20 % and is below
+    difference over the largest translation) falls 10x per decade within 5 % and is below
     1e-3 at s = 1000. Measured 80 s (casing build, two statics compiles)."""
     model = box_model
     q = np.asarray(jg.static_equilibrium(model, NO_GRAVITY))
@@ -362,7 +357,7 @@ def test_train_on_a_flexible_casing_bores_balance_and_stiff_limit(box_model):
     print("misfit to rigid ground at casing modulus x 1, 10, 100, 1000:", d)
     assert d[0] > 1e-2  # the casing's compliance matters at its own modulus
     for a, b in itertools.pairwise(d[1:]):  # s = 10 -> 100 -> 1000
-        assert a / b == pytest.approx(10.0, rel=0.2)
+        assert a / b == pytest.approx(10.0, rel=0.05)
     assert d[3] < 1e-3
 
 
@@ -370,7 +365,7 @@ def test_train_on_a_flexible_casing_bores_balance_and_stiff_limit(box_model):
 def test_train_on_a_flexible_casing_casing_acceleration(box_model):
     """The casing measurement node's acceleration of a train on a box casing: its summary
     (`casing_accel_x_*`) is that of the response's acceleration, which is the time derivative
-    of the node's velocity (central differences at 4x the default sample rate: within 2 % of
+    of the node's velocity (central differences at 4x the default sample rate: within 1 % of
     its RMS), and not zero. Measured 60 s (simulate compile)."""
     model = box_model
     res = jg.simulate(model, NO_GRAVITY, duration=0.012, transient=0.004,
@@ -383,6 +378,8 @@ def test_train_on_a_flexible_casing_casing_acceleration(box_model):
     v = np.asarray(res.qdot[:, model.measurement_dofs[0]])
     fd = (v[2:] - v[:-2]) / (ts[2:] - ts[:-2])
     rms = np.sqrt(np.mean((a[1:-1] - np.mean(a)) ** 2))
-    assert np.max(np.abs(fd - a[1:-1])) < 0.02 * rms * 3
-    assert np.sqrt(np.mean((fd - a[1:-1]) ** 2)) < 0.02 * rms
+    err = fd - a[1:-1]
+    print("casing accel: rms", rms, "fd misfit rms", np.sqrt(np.mean(err**2)), "max",
+          np.max(np.abs(err)), "accel std", float(out["casing_accel_x_std"]))
+    assert np.sqrt(np.mean(err**2)) < 0.01 * rms
     assert "bearing_i_bearing3_radial_mean" in out and "mesh_m2_dte_rms" in out

@@ -56,9 +56,9 @@ def _rolling_bearings():
         ball("input_front", "input", "bearing1", "6208"),
         # and its NU208 floats the other end (same OD, 1.9x the 6208's C)
         roller("input_rear", "input", "bearing2", "NU208"),
-        # the idler carries the vector sum of its two mesh forces (about 1.9 x one mesh's at
-        # the 40 deg bend) and no net axial load (its two helix forces cancel): the NU210,
-        # the largest C on a 50 mm journal in the catalogue, at the free end
+        # the idler carries the vector sum of its two mesh forces (1.45x one mesh's at this
+        # bend, ~31 kN per journal) and no net axial load (its two helix forces cancel): the
+        # NU210, the largest C on a 50 mm journal in the catalogue, at the free end
         roller("idler_front", "idler", "bearing3", "NU210"),
         # and a 63-series ball on the same 50 mm journal to locate it axially (C 65 kN, 1.75x
         # the 6210's), the axial location taking only the small net thrust
