@@ -5,8 +5,10 @@ very stiff casing, the casing acceleration), and `jg.study` of a train (per-mesh
 per-bearing metrics per case).
 
 Small trains from tests/_train_fixtures.py (ISO 6336 constant mesh stiffness, spur, no
-gravity where hand statics are compared). The fast tests build one small train and use no
-solve; the others are in the slow tier (each one's measured time in its docstring).
+gravity where hand statics are compared). The fast tests build one small linear train and use
+no solve; the others are in the slow tier. Each one's measured time is in its docstring,
+measured on 2 cores shared with other jobs (load 10-19): several times less on an idle
+machine, but over the slow tier's 90 s there (the rolling bearings' compiles dominate).
 """
 
 import dataclasses
@@ -79,7 +81,8 @@ def test_accessory_train_rolling_bearings_sized_to_the_journals():
 def test_study_metrics_of_a_train(tmp_path):
     """A study of a train keeps by default every summary name of the model, the per-mesh and
     by-name per-bearing ones included (no life metrics on linear bearings), and refuses an
-    unknown bearing name before writing. Measured 2-4 s (a small linear train's build)."""
+    unknown bearing name before writing. Measured 4.9 s after another train's build in the
+    process (23 s cold), at load 10 on the 2 shared cores."""
     from jaxgear.study import model_metrics, study
 
     model = build_train(idler_train())
@@ -101,8 +104,8 @@ def test_study_metrics_of_a_train(tmp_path):
 def test_rolling_train_lives_by_bearing_name(rolling_model, tmp_path):
     """A response with every journal pushed 30 µm off centre and given bearing loads: the
     life metrics come numbered and by bearing name, one value under two names; the ISO 281
-    life of a roller bearing by hand; the bearings' speeds are their shafts'. Measured 35 s
-    with the build (a compile per bearing size), 25 s more on a loaded machine."""
+    life of a roller bearing by hand; the bearings' speeds are their shafts'. Measured 52 s
+    (+ 41 s the build: a compile per bearing size) at load 10."""
     import _synthetic as syn
 
     from jaxgear.study import model_metrics, study
@@ -210,7 +213,8 @@ def rolling_static(rolling_model):
 def test_rolling_idler_statics_against_hand_statics(rolling_model, rolling_static):
     """The static equilibrium of every mesh with the nonlinear rolling bearings: the element
     loads of each bearing add up to its load, and the bearing loads of each shaft to its mesh
-    forces (the idler's: the vector sum of two). Measured 25 s (build + statics compile)."""
+    forces (the idler's: the vector sum of two). Measured 81 s (+ 59 s the statics compile)
+    at load 11."""
     model, q = rolling_model, rolling_static
     assert _idler_hand_statics(model, q, lambda b, q: _bearing_force(b, q)[0]) < 1e-9
     for b in model_bearings(model):
@@ -251,7 +255,7 @@ def test_rolling_idler_simulates_and_summarises_by_name(rolling_model, rolling_r
     """The dynamic response of the rolling-bearing train: per-mesh and by-name per-bearing
     summaries, lives by name equal to the numbered ones, and the window's lives close to the
     static ones (the mean equivalent load is the static load plus small vibration: 2 %).
-    Measured 60 s (simulate compile)."""
+    Measured 119 s (+ 148 s the build and the simulation) at load 11."""
     model, res = rolling_model, rolling_response
     out = jg.summarize(res, model)
     names = [b.name for b in model.bearings]
@@ -276,7 +280,7 @@ def test_study_of_a_rolling_train_keeps_per_mesh_and_by_name_metrics(
     """`jg.study` of the train: each case's summary carries the per-mesh and by-name
     per-bearing metrics (and the lives by name, asked for); with the one parameter held at its
     model value (a 1e-9 wide range) every stored metric equals the direct simulation's
-    summary. Measured 70 s (two cases, one batched compile)."""
+    summary. Measured 251 s (two cases, one batched compile) at load 13."""
     from jaxgear.study import model_metrics, study
 
     model = rolling_model
@@ -325,7 +329,8 @@ def test_train_on_a_flexible_casing_bores_balance_and_stiff_limit(box_model):
     hand statics hold, and scaling the casing's modulus by s = 10, 100, 1000 brings the shafts'
     static displacements to the rigid-ground ones as 1/s: the misfit (largest shaft translation
     difference over the largest translation) falls 10x per decade within 5 % and is below
-    1e-3 at s = 1000. Measured 80 s (casing build, two statics compiles)."""
+    1e-3 at s = 1000 (measured 0.444, 0.0446, 0.00447, 0.000448). Measured 58 s (+ 50 s the
+    casing build) at load 18."""
     model = box_model
     q = np.asarray(jg.static_equilibrium(model, NO_GRAVITY))
     assert _idler_hand_statics(model, q, lambda b, q: _bearing_force(b, q)[0]) < 1e-9
@@ -366,7 +371,7 @@ def test_train_on_a_flexible_casing_casing_acceleration(box_model):
     """The casing measurement node's acceleration of a train on a box casing: its summary
     (`casing_accel_x_*`) is that of the response's acceleration, which is the time derivative
     of the node's velocity (central differences at 4x the default sample rate: within 1 % of
-    its RMS), and not zero. Measured 60 s (simulate compile)."""
+    its RMS; measured 0.08 %), and not zero. Measured 91 s (simulate compile) at load 19."""
     model = box_model
     res = jg.simulate(model, NO_GRAVITY, duration=0.012, transient=0.004,
                       sample_rate=4 * model.settings.sample_rate)
