@@ -351,134 +351,256 @@ class RollingBearing(AbstractBearing):
         return jnp.sqrt(qs * self.E_eff / (2.0 * jnp.pi * R))
 
 
+# fdlibm's split of ln 2 (the high part has 32 significant bits: ex * _LN2_HI is exact)
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+
+
+def _atanh_series(u2, n_terms: int):
+    """`Σ_{k<n} u^{2k}/(2k+1)` by Horner's rule in `u² = u2` (so `2u·Σ = ln((1+u)/(1−u))`)."""
+    s = 1.0 / (2 * n_terms - 1)
+    for k in range(n_terms - 2, -1, -1):
+        s = s * u2 + 1.0 / (2 * k + 1)
+    return s
+
+
+@jax.custom_jvp
+def _two_atanh(u):
+    """`2 atanh(u) = ln((1+u)/(1−u))` for `0 ≤ u ≤ 1/3`, float64, to about one ulp: 16 terms
+    of its series (truncation below 2e-17 relative). With `u = e/(2+e)` it is `ln(1 + e)`,
+    `0 ≤ e ≤ 1`, in multiplications only, so that XLA vectorises it (its `log1p` is a scalar
+    library call on the CPU: ~4× the cost of the softplus' `exp`)."""
+    return 2.0 * u * _atanh_series(u * u, 16)
+
+
+@_two_atanh.defjvp
+def _two_atanh_jvp(primals, tangents):
+    (u,), (du,) = primals, tangents
+    return _two_atanh(u), 2.0 * du / (1.0 - u * u)
+
+
+@jax.custom_jvp
+def _log_normal(v):
+    """`ln v` for positive, normal float64 `v`, to about one ulp: `v = m 2^k` split from the
+    bits, `m ∈ [√½, √2]`, `ln m = 2 atanh((m−1)/(m+1))` in 10 terms (`|u| ≤ 0.172`: truncation
+    below 3e-17 relative). Vectorised by XLA, unlike its `log` (scalar calls on the CPU)."""
+    bits = jax.lax.bitcast_convert_type(v, jnp.int64)
+    k = (bits >> 52) - 1023
+    m = jax.lax.bitcast_convert_type((bits & 0x000FFFFFFFFFFFFF) | 0x3FF0000000000000,
+                                     jnp.float64)  # [1, 2)
+    big = m > math.sqrt(2.0)
+    m = jnp.where(big, 0.5 * m, m)
+    k = jnp.where(big, k + 1, k).astype(jnp.float64)
+    u = (m - 1.0) / (m + 1.0)
+    return k * _LN2_HI + (2.0 * u * _atanh_series(u * u, 10) + k * _LN2_LO)
+
+
+@_log_normal.defjvp
+def _log_normal_jvp(primals, tangents):  # the bit split has no derivative: d ln v = dv / v
+    (v,), (dv,) = primals, tangents
+    return _log_normal(v), dv / v
+
+
 def _smoothed_loads(delta, K, eps, n: float):
     """Contact load `Q = K δ_+^n` and tangent `k = dQ/dδ` with the smoothed ramp
     `δ_+ = ε softplus(δ/ε)` (floored at 1e-200 m), elementwise.
 
     The softplus and its derivative (the logistic function) share one `exp(−|x|)`, and the
-    power shares one `log` (ball, n = 3/2: one `sqrt`); the same values as
+    power shares one `log` (ball, n = 3/2: one `sqrt`); in float64 the `log1p` and the `log`
+    are evaluated by the series of :func:`_two_atanh` and :func:`_log_normal` (XLA vectorises
+    them; its own are scalar library calls on the CPU). The same values as
     `ε jax.nn.softplus`, `jax.nn.sigmoid` and `**` to round-off."""
     x = jnp.maximum(delta / eps, _X_MIN)
     e = jnp.exp(-jnp.abs(x))
-    dp = jnp.maximum(eps * (jnp.maximum(x, 0.0) + jnp.log1p(e)), _TINY)
-    sig = jnp.where(x >= 0.0, 1.0, e) / (1.0 + e)
+    if jnp.result_type(x) == jnp.float64:
+        l1 = _two_atanh(e / (2.0 + e))
+        sig = jnp.where(x >= 0.0, 1.0, e) / (1.0 + e)
+        log = _log_normal
+    else:
+        l1, sig, log = jnp.log1p(e), jnp.where(x >= 0.0, 1.0, e) / (1.0 + e), jnp.log
+    dp = jnp.maximum(eps * (jnp.maximum(x, 0.0) + l1), _TINY)
     if n == 1.5:
         r = jnp.sqrt(dp)
         return K * dp * r, 1.5 * K * r * sig
-    p = jnp.exp((n - 1.0) * jnp.log(dp))
+    p = jnp.exp((n - 1.0) * log(dp))
     return K * dp * p, n * K * p * sig
 
 
-class _Group(eqx.Module):
-    """The point (ball) or the line (roller slice, flange) contacts of one or several bearings,
-    padded to one length per bearing (`(nb_g, N)` arrays; a pad has `K = 0`), for
-    :class:`_ContactTable`."""
+def _ring_motion(V, c, s, R):
+    """Per element (rows: bearings, columns: elements at `cos, sin ψ = c, s`): the radial
+    `r = v_x c + v_y s`, the tilt `τ = θ_y c − θ_x s` and the axial `z = v_z − R τ` (m, rad, m) of
+    the relative motion `V` (nb_g, 6)."""
+    col = lambda j: V[:, j:j + 1]
+    r = col(0) * c + col(1) * s
+    tau = col(4) * c - col(3) * s
+    return r, tau, col(2) - R * tau
 
-    cphi: Array  # cos, sin of the contact's element angle at t = 0, (nb_g, N)
+
+class _PointGroup(eqx.Module):
+    """The ball contacts of one or several ball bearings, `(nb_g, Z)` arrays padded to one
+    element count (a pad has `K = 0`), for :class:`_ContactTable`.
+
+    Per bearing (`(nb_g, 1)`): `a_r, a_z = A0 cos α0, A0 sin α0` (the curvature-centre
+    offsets), `A0`, the pitch radius `R`, clearance `clr`, smoothing `eps`, damping time `beta`.
+    """
+
+    cphi: Array  # cos, sin of the element angle at t = 0, (nb_g, Z)
     sphi: Array
-    zk: Array  # slice position along the roller, m (0: ball, flange)
-    K: Array  # contact constant (0: pad)
-    a_r: Array  # line contact: δ = a_r r·x + a_z z·x − c_r; ball: the curvature-centre
-    a_z: Array  # offsets A0 cos α0, A0 sin α0
-    A0: Array  # ball: (f_i + f_o − 1) D_w (pad: 1)
-    R: Array  # per bearing (nb_g, 1): pitch radius d_m/2, m
-    clr: Array  # radial clearance, m
-    eps: Array  # smoothing, m
-    beta: Array  # damping time, s
+    K: Array  # contact constant (0: pad), (nb_g, Z)
+    a_r: Array
+    a_z: Array
+    A0: Array
+    R: Array
+    clr: Array
+    eps: Array
+    beta: Array
     index: tuple[int, ...] = eqx.field(static=True)  # the group's bearings in the table
-    exponent: float = eqx.field(static=True)
 
     def loads(self, X, Xd, cw, sw):
-        """Loads (nb_g, 6) of this group's bearings for the relative motions `X`, `Xd`
-        (nb, 6) of every bearing of the table and the cage rotation `cos, sin(ω_c t)` (nb,)."""
-        idx = np.asarray(self.index)
-        X, Xd, cw, sw = X[idx], Xd[idx], cw[idx, None], sw[idx, None]
+        """Loads (nb_g, 6) for the relative motions `X`, `Xd` (nb_g, 6) and the cage rotation
+        `cos, sin(ω_c t)` (nb_g, 1)."""
         c = self.cphi * cw - self.sphi * sw
         s = self.sphi * cw + self.cphi * sw
-        zk, R = self.zk, self.R
-
-        def rz(V):
-            col = lambda j: V[:, j:j + 1]
-            r = col(0) * c + col(1) * s + zk * (col(4) * c - col(3) * s)
-            return r, col(2) + R * (col(3) * s - col(4) * c)
-
-        rx, zx = rz(X)
-        rv, zv = rz(Xd)
-        if self.exponent == 1.5:  # ball: the contact angle follows the approach
-            sz = self.a_z + zx
-            rr = self.a_r + rx - self.clr
-            rho = jnp.sqrt(sz**2 + rr**2)
-            delta, ca, sa = rho - self.A0, rr / rho, sz / rho
-        else:
-            ca, sa = self.a_r, self.a_z
-            delta = ca * rx + sa * zx - self.clr
-        Q, k = _smoothed_loads(delta, self.K, self.eps, self.exponent)
+        r, _, z = _ring_motion(X, c, s, self.R)
+        rv, _, zv = _ring_motion(Xd, c, s, self.R)
+        rr = self.a_r + r - self.clr  # the contact angle follows the approach
+        sz = self.a_z + z
+        rho = jnp.sqrt(sz**2 + rr**2)
+        inv = 1.0 / rho
+        ca, sa = rr * inv, sz * inv
+        Q, k = _smoothed_loads(rho - self.A0, self.K, self.eps, 1.5)
         w = Q + self.beta * k * (ca * rv + sa * zv)
         wr, wz = w * ca, w * sa
-        # six reductions over the contacts (measured cheaper on the CPU than one product with
-        # a (N, 6) matrix, although each re-evaluates the contact loads)
-        cols = (wr * c, wr * s, wz, (wz * R - wr * zk) * s, (wr * zk - wz * R) * c)
-        F = [jnp.sum(v, axis=1) for v in cols]
-        return jnp.stack(F + [jnp.zeros_like(F[0])], axis=-1)
+        R = self.R[:, 0]
+        F = (jnp.sum(wr * c, axis=1), jnp.sum(wr * s, axis=1), jnp.sum(wz, axis=1),
+             R * jnp.sum(wz * s, axis=1), -R * jnp.sum(wz * c, axis=1))
+        return jnp.stack(F + (jnp.zeros_like(F[0]),), axis=-1)
+
+
+class _LineGroup(eqx.Module):
+    """The line contacts (roller slices; flanges) of one or several roller bearings,
+    `(nb_g, S, Z)` arrays: `S` contacts per roller, padded to one roller count and one contact
+    count per roller (a pad has `K = 0`), for :class:`_ContactTable` (the rollers last: XLA
+    vectorises along the last axis).
+
+    Contact `k` of a roller at angle `ψ` has the approach
+    `δ = a_r,k (r + z_k τ) + a_z,k z − c_r` (:func:`_ring_motion`): a slice at `z_k` along the
+    roller has `(a_r, a_z) = (1, 0)`, a flange contact `(0, ±1)`, `z_k = 0`.
+    """
+
+    cphi: Array  # cos, sin of the roller angle at t = 0, (nb_g, Z)
+    sphi: Array
+    K: Array  # contact constant (0: pad), (nb_g, S, Z)
+    zk: Array  # per bearing and contact (nb_g, S, 1): slice position along the roller, m
+    a_r: Array
+    a_z: Array
+    R: Array  # per bearing (nb_g, 1)
+    clr: Array
+    eps: Array
+    beta: Array
+    index: tuple[int, ...] = eqx.field(static=True)
+    exponent: float = eqx.field(static=True)
+    axial: bool = eqx.field(static=True)  # False: no flange contact in the group (a_r 1, a_z 0)
+
+    def loads(self, X, Xd, cw, sw):
+        """As :meth:`_PointGroup.loads`."""
+        c = self.cphi * cw - self.sphi * sw
+        s = self.sphi * cw + self.cphi * sw
+        r, tau, z = (v[:, None, :] for v in _ring_motion(X, c, s, self.R))
+        rv, tauv, zv = (v[:, None, :] for v in _ring_motion(Xd, c, s, self.R))
+        zk, clr, eps, beta = self.zk, self.clr[..., None], self.eps[..., None], self.beta[..., None]
+        if self.axial:
+            a_r, a_z = self.a_r, self.a_z
+            delta = a_r * (r + zk * tau) + a_z * z - clr
+            dv = a_r * (rv + zk * tauv) + a_z * zv
+        else:
+            delta, dv = r + zk * tau - clr, rv + zk * tauv
+        Q, k = _smoothed_loads(delta, self.K, eps, self.exponent)
+        w = Q + beta * k * dv
+        # per roller first (over its contacts), then over the rollers
+        if self.axial:
+            Wr, Wrz, Wz = (jnp.sum(w * a, axis=1) for a in (a_r, a_r * zk, a_z))
+        else:
+            Wr, Wrz = jnp.sum(w, axis=1), jnp.sum(w * zk, axis=1)
+            Wz = None
+        M = Wrz if Wz is None else Wrz - self.R * Wz
+        Fz = jnp.zeros(c.shape[0]) if Wz is None else jnp.sum(Wz, axis=1)
+        F = (jnp.sum(Wr * c, axis=1), jnp.sum(Wr * s, axis=1), Fz,
+             -jnp.sum(M * s, axis=1), jnp.sum(M * c, axis=1))
+        return jnp.stack(F + (jnp.zeros_like(F[0]),), axis=-1)
+
+
+def _pad(v, n, value=0.0):
+    return jnp.pad(v, [(0, n - v.shape[0])] + [(0, 0)] * (v.ndim - 1), constant_values=value)
 
 
 class _ContactTable(eqx.Module):
-    """Every contact of a tuple of rolling bearings, as two groups (point and line contacts)
-    with per-contact constants: one vectorised evaluation for all bearings."""
+    """Every contact of a tuple of rolling bearings, as groups (ball bearings; roller bearings
+    per load–deflection exponent) with per-contact constants: one vectorised evaluation for
+    all bearings."""
 
-    groups: tuple[_Group, ...]
+    groups: tuple[_PointGroup | _LineGroup, ...]
     omega: Array  # cage speeds (nb,)
     order: tuple[int, ...] = eqx.field(static=True)  # bearing i's row in the groups' output
 
     @classmethod
     def of(cls, bearings) -> _ContactTable:
-        per: dict[float, list] = {}
+        f = lambda v: jnp.asarray(v, dtype=float)
+        per_b = lambda items, g: jnp.stack([f(g(b)) for _, b in items])[:, None]
+        common = lambda items: {"R": per_b(items, lambda b: 0.5 * b.pitch_diameter),
+                                "clr": per_b(items, lambda b: b.clearance),
+                                "eps": per_b(items, lambda b: b.smoothing),
+                                "beta": per_b(items, lambda b: b.damping_time),
+                                "index": tuple(i for i, _ in items)}
+        kinds: dict[tuple, list] = {}
         for i, b in enumerate(bearings):
-            Z = b.n_elements
-            phi = b.psi0 + 2.0 * jnp.pi * jnp.arange(Z, dtype=float) / Z
-            one = lambda v, n: jnp.broadcast_to(jnp.asarray(v, dtype=float), (n,))
-            rows = []  # (phi, zk, K, a_r, a_z, A0)
-            if b.kind == "ball":
-                A0 = b.A0
-                rows.append((phi, one(0.0, Z), one(b.K_n, Z), one(A0 * jnp.cos(b.contact_angle), Z),
-                             one(A0 * jnp.sin(b.contact_angle), Z), one(A0, Z)))
-            else:
-                ns, L = b.n_slices, b.length
-                zk = (jnp.arange(ns, dtype=float) + 0.5) / ns * L - 0.5 * L
-                n = Z * ns
-                rows.append((jnp.repeat(phi, ns), jnp.tile(zk, Z), one(b.K_n / ns, n), one(1.0, n),
-                             one(0.0, n), one(1.0, n)))
-                if b.flanged:
-                    Kf = line_contact_constant(0.25 * b.element_diameter, b.E_eff)
-                    for sgn in (1.0, -1.0):
-                        rows.append((phi, one(0.0, Z), one(Kf, Z), one(0.0, Z), one(sgn, Z),
-                                     one(1.0, Z)))
-            cat = [jnp.concatenate(v) for v in zip(*rows)]
-            per.setdefault(b.exponent, []).append((i, b, cat))
+            kinds.setdefault((b.kind == "ball", b.exponent), []).append((i, b))
         groups, order = [], []
-        for n_exp, items in per.items():
-            N = max(c[0].shape[0] for _, _, c in items)
-            pad = (0.0, 0.0, 0.0, 1.0, 0.0, 1.0)  # phi, zk, K = 0, a_r, a_z, A0
-            cols = [jnp.stack([jnp.pad(c[k], (0, N - c[k].shape[0]), constant_values=pad[k])
-                               for _, _, c in items]) for k in range(6)]
-            per_b = lambda f, items=items: jnp.stack(
-                [jnp.asarray(f(b), dtype=float) for _, b, _ in items])[:, None]
-            groups.append(_Group(cphi=jnp.cos(cols[0]), sphi=jnp.sin(cols[0]), zk=cols[1], K=cols[2],
-                                 a_r=cols[3], a_z=cols[4], A0=cols[5],
-                                 R=per_b(lambda b: 0.5 * b.pitch_diameter),
-                                 clr=per_b(lambda b: b.clearance), eps=per_b(lambda b: b.smoothing),
-                                 beta=per_b(lambda b: b.damping_time),
-                                 index=tuple(i for i, _, _ in items), exponent=n_exp))
-            order += [i for i, _, _ in items]
-        omega = jnp.stack([jnp.asarray(b.cage_speed, dtype=float) for b in bearings])
+        for (ball, n_exp), items in kinds.items():
+            Zm = max(b.n_elements for _, b in items)
+            phi = jnp.stack([_pad(b.psi0 + 2.0 * jnp.pi * jnp.arange(b.n_elements, dtype=float)
+                                  / b.n_elements, Zm) for _, b in items])
+            if ball:
+                K = jnp.stack([_pad(jnp.full(b.n_elements, f(b.K_n)), Zm) for _, b in items])
+                groups.append(_PointGroup(
+                    cphi=jnp.cos(phi), sphi=jnp.sin(phi), K=K,
+                    a_r=per_b(items, lambda b: b.A0 * jnp.cos(b.contact_angle)),
+                    a_z=per_b(items, lambda b: b.A0 * jnp.sin(b.contact_angle)),
+                    A0=per_b(items, lambda b: b.A0), **common(items)))
+            else:
+                rows = []  # per bearing: (zk, a_r, a_z, K) of a roller's contacts
+                for _, b in items:
+                    ns, L = b.n_slices, b.length
+                    zk = (jnp.arange(ns, dtype=float) + 0.5) / ns * L - 0.5 * L
+                    row = [zk, jnp.ones(ns), jnp.zeros(ns), jnp.full(ns, f(b.K_n) / ns)]
+                    if b.flanged:
+                        Kf = line_contact_constant(0.25 * b.element_diameter, b.E_eff)
+                        row = [jnp.concatenate([v, jnp.asarray(e, dtype=float)])
+                               for v, e in zip(row, ([0.0, 0.0], [0.0, 0.0], [1.0, -1.0],
+                                                     jnp.stack([Kf, Kf])))]
+                    rows.append(row)
+                S = max(r[0].shape[0] for r in rows)
+                zk, a_r, a_z, Ks = ([_pad(r[k], S) for r in rows] for k in range(4))
+                K = jnp.stack([_pad(jnp.broadcast_to(Kb, (b.n_elements, S)), Zm).T
+                               for Kb, (_, b) in zip(Ks, items)])
+                groups.append(_LineGroup(
+                    cphi=jnp.cos(phi), sphi=jnp.sin(phi), K=K, zk=jnp.stack(zk)[..., None],
+                    a_r=jnp.stack(a_r)[..., None], a_z=jnp.stack(a_z)[..., None],
+                    exponent=n_exp, axial=any(b.flanged for _, b in items), **common(items)))
+            order += [i for i, _ in items]
+        omega = jnp.stack([f(b.cage_speed) for b in bearings])
         inv = tuple(int(j) for j in np.argsort(np.asarray(order)))
         return cls(groups=tuple(groups), omega=omega, order=inv)
 
     def loads(self, X, Xd, t):
         """Contact loads of every bearing, (nb, 6), for relative motions `X`, `Xd` (nb, 6)."""
         wt = self.omega * t
-        cw, sw = jnp.cos(wt), jnp.sin(wt)
-        F = jnp.concatenate([g.loads(X, Xd, cw, sw) for g in self.groups])
+        cw, sw = jnp.cos(wt)[:, None], jnp.sin(wt)[:, None]
+        F = []
+        for g in self.groups:
+            idx = np.asarray(g.index)
+            F.append(g.loads(X[idx], Xd[idx], cw[idx], sw[idx]))
+        F = jnp.concatenate(F)
         return F if len(self.groups) == 1 and self.order == tuple(range(F.shape[0])) \
             else F[np.asarray(self.order)]
 

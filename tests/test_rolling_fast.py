@@ -118,3 +118,23 @@ def test_cage_speed_follows_tree_at_on_the_speed(rigid_rolling):
     for k in L1:
         if k.endswith("_L10h"):
             assert float(L2[k]) == pytest.approx(float(Lb[k]), rel=1e-9)
+
+
+def test_vectorised_log_and_log1p_to_round_off():
+    """The kernel's series for `ln v` and `ln(1 + e)` (rolling._log_normal, _two_atanh)
+    against NumPy's, to a few ulps, over the whole range the contact law uses, with their
+    derivatives."""
+    from jaxgear.rolling import _log_normal, _two_atanh
+
+    rng = np.random.default_rng(3)
+    v = np.concatenate([10.0 ** rng.uniform(-300, 300, 4000), [1e-200, 0.5, 1.0, 2.0, np.sqrt(2.0),
+                        np.nextafter(np.sqrt(2.0), 2.0), 1.0 + 1e-15, 1.0 - 1e-16]])
+    L = np.asarray(jax.jit(_log_normal)(jnp.asarray(v)))
+    np.testing.assert_allclose(L, np.log(v), rtol=4e-16, atol=1e-300)
+    e = np.concatenate([np.exp(-rng.uniform(0.0, 400.0, 4000)), [0.0, 1.0, 1e-300]])
+    L1 = np.asarray(jax.jit(lambda e: _two_atanh(e / (2.0 + e)))(jnp.asarray(e)))
+    np.testing.assert_allclose(L1, np.log1p(e), rtol=4e-16, atol=0.0)
+    dv = jax.vmap(jax.grad(_log_normal))(jnp.asarray(v[:50]))
+    np.testing.assert_allclose(np.asarray(dv), 1.0 / v[:50], rtol=1e-15)
+    de = jax.vmap(jax.grad(lambda e: _two_atanh(e / (2.0 + e))))(jnp.asarray(e[:50]))
+    np.testing.assert_allclose(np.asarray(de), 1.0 / (1.0 + e[:50]), rtol=1e-15)
