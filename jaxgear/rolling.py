@@ -46,6 +46,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
 from jaxtyping import Array, ArrayLike, Float
 
 from .bearing import AbstractBearing
@@ -308,9 +309,12 @@ class RollingBearing(AbstractBearing):
         """Bearing load `F_b = Σ (Q_j + β k_j δ̇_j) ∂δ_j/∂x + K_res x` (N, N·m), shape `(6,)`.
 
         Evaluated by the vectorised contact kernel (:class:`RollingBearingSet`, one bearing);
-        :meth:`contacts` is the same geometry written per contact (tests compare the two)."""
-        tab = _ContactTable.of((self,))
-        return tab.loads(q[None, :], qdot[None, :], t)[0] + self.K_res * q
+        :meth:`contacts` is the same geometry written per contact (tests compare the two).
+        Its derivative with respect to `q` and `qdot` is the 6×6 tangent (six directions
+        through the kernel) times the tangent of `q`, `qdot` (:func:`_force`): a Jacobian
+        over a whole model's DOFs (the static equilibrium's Newton steps) then costs six
+        kernel directions instead of one per DOF."""
+        return _force(self, jnp.asarray(q), jnp.asarray(qdot), jnp.asarray(t, dtype=float))
 
     def linearise(self, q0):
         """Tangent stiffness and damping at `q0` (t = 0), by `jax.jacfwd` of :meth:`force`."""
@@ -349,6 +353,41 @@ class RollingBearing(AbstractBearing):
         g = self.element_diameter / self.pitch_diameter
         R = 0.5 * self.element_diameter * (1.0 - g)
         return jnp.sqrt(qs * self.E_eff / (2.0 * jnp.pi * R))
+
+
+def _force_plain(b, q, qdot, t):
+    tab = _ContactTable.of((b,))
+    return tab.loads(q[None, :], qdot[None, :], t)[0] + b.K_res * q
+
+
+_force = jax.custom_jvp(_force_plain)
+
+
+def _force_jvp(primals, tangents):
+    """`dF = K dq + C dq̇ + (∂F/∂(b, t))(db, dt)`, with `K`, `C` by `jax.jacfwd` over the six
+    components (computed from the primals once, whatever the number of tangent directions);
+    the bearing's own parameters (clearance, sizes, ...) and the time by `jax.jvp`. Tangents
+    that are known to be zero are skipped (`symbolic_zeros`)."""
+    b, q, qd, t = primals
+    db, dq, dqd, dt = tangents
+    zero = lambda v: isinstance(v, SymbolicZero)
+    F = _force_plain(b, q, qd, t)
+    dF = jnp.zeros_like(F)
+    if not zero(dq):
+        dF = dF + jax.jacfwd(lambda x: _force_plain(b, x, qd, t))(q) @ dq
+    if not zero(dqd):
+        dF = dF + jax.jacfwd(lambda v: _force_plain(b, q, v, t))(qd) @ dqd
+    db_leaves = jax.tree_util.tree_leaves(db, is_leaf=zero)
+    if not (zero(dt) and all(zero(v) for v in db_leaves)):
+        b_leaves, tree = jax.tree_util.tree_flatten(b)
+        db = jax.tree_util.tree_unflatten(
+            tree, [jnp.zeros_like(p) if zero(v) else v for p, v in zip(b_leaves, db_leaves)])
+        dt = jnp.zeros_like(t) if zero(dt) else dt
+        dF = dF + jax.jvp(lambda b, t: _force_plain(b, q, qd, t), (b, t), (db, dt))[1]
+    return F, dF
+
+
+_force.defjvp(_force_jvp, symbolic_zeros=True)
 
 
 # fdlibm's split of ln 2 (the high part has 32 significant bits: ex * _LN2_HI is exact)
@@ -598,7 +637,9 @@ class _ContactTable(eqx.Module):
         cw, sw = jnp.cos(wt)[:, None], jnp.sin(wt)[:, None]
         F = []
         for g in self.groups:
-            idx = np.asarray(g.index)
+            a, n = g.index[0], len(g.index)
+            # contiguous rows (RollingBearingSet orders its bearings so): a slice, no gather
+            idx = slice(a, a + n) if g.index == tuple(range(a, a + n)) else np.asarray(g.index)
             F.append(g.loads(X[idx], Xd[idx], cw[idx], sw[idx]))
         F = jnp.concatenate(F)
         return F if len(self.groups) == 1 and self.order == tuple(range(F.shape[0])) \
@@ -615,8 +656,10 @@ class RollingBearingSet(AbstractNonlinearElement):
     loads as the bearings' own `force` to round-off (tests/test_rolling_fast.py).
 
     **Fields:** `table` (the contacts), `K0`, `C0` (the folded linearisations, (nb, 6, 6)),
-    `K_res` (nb, 6), `dofs` (every bearing's DOFs, in order), `journal`, `bore` (where each
-    bearing's journal and bore DOFs sit in `dofs`; bore −1: rigid ground).
+    `K_res` (nb, 6), `dofs` (every bearing's DOFs, in the set's order), `journal`, `bore`
+    (where each bearing's journal and bore DOFs sit in `dofs`; bore −1: rigid ground),
+    `position` (each row's place in the list the set was made from: the rows are ordered by
+    contact group, so that each group reads a contiguous block).
     """
 
     table: _ContactTable
@@ -626,10 +669,15 @@ class RollingBearingSet(AbstractNonlinearElement):
     dofs: tuple[int, ...] = eqx.field(static=True)
     journal: tuple[int, ...] = eqx.field(static=True)
     bore: tuple[int, ...] = eqx.field(static=True)
+    position: tuple[int, ...] = eqx.field(static=True)
 
     @classmethod
     def of(cls, bearings) -> RollingBearingSet:
-        """The set of `bearings` (each a :class:`RollingBearing` on global DOFs)."""
+        """The set of `bearings` (each a :class:`RollingBearing` on global DOFs), ordered by
+        contact group (ball bearings first; `position[i]`: row `i`'s place in `bearings`)."""
+        position = tuple(sorted(range(len(bearings)), key=lambda i: (
+            bearings[i].kind != "ball", bearings[i].exponent)))
+        bearings = [bearings[i] for i in position]
         dofs = tuple(d for b in bearings for d in b.dofs)
         journal, bore, o = [], [], 0
         for b in bearings:
@@ -640,7 +688,7 @@ class RollingBearingSet(AbstractNonlinearElement):
         return cls(table=_ContactTable.of(tuple(bearings)),
                    K0=jnp.stack([k for k, _ in lin]), C0=jnp.stack([c for _, c in lin]),
                    K_res=jnp.stack([b.K_res for b in bearings]), dofs=dofs,
-                   journal=tuple(journal), bore=tuple(bore))
+                   journal=tuple(journal), bore=tuple(bore), position=position)
 
     def _rel(self, q):
         return jnp.stack([q[j:j + 6] - (q[c:c + 6] if c >= 0 else 0.0)

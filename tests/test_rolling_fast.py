@@ -109,7 +109,7 @@ def test_cage_speed_follows_tree_at_on_the_speed(rigid_rolling):
     # the run-time element and the lives see it too
     (s,) = [e for e in nonlinear_elements(m2, runtime=True) if isinstance(e, RollingBearingSet)]
     np.testing.assert_allclose(np.asarray(s.table.omega),
-                               [float(b.cage_speed) for b in built.bearings], rtol=1e-14)
+                               [float(built.bearings[i].cage_speed) for i in s.position], rtol=1e-14)
     man = jg.LevelFlight(0.0)
     L1, L2 = jg.static_life(model, man), jg.static_life(m2, man)
     # same static loads (the speed enters the statics only through the torque P/Ω): the
