@@ -138,3 +138,34 @@ def test_vectorised_log_and_log1p_to_round_off():
     np.testing.assert_allclose(np.asarray(dv), 1.0 / v[:50], rtol=1e-15)
     de = jax.vmap(jax.grad(lambda e: _two_atanh(e / (2.0 + e))))(jnp.asarray(e[:50]))
     np.testing.assert_allclose(np.asarray(de), 1.0 / (1.0 + e[:50]), rtol=1e-15)
+
+
+@pytest.mark.slow  # eight compilations per bearing (fast-tier budget)
+@pytest.mark.parametrize("i", [0, 2])
+def test_custom_derivative_of_the_force_equals_the_plain_one(i):
+    """RollingBearing.force's forward derivative (6×6 tangents times the tangent) against
+    differentiating the kernel itself: a Jacobian over more DOFs than six (forward and
+    reverse), a parameter gradient (clearance), the time derivative."""
+    from jaxgear.rolling import _force_plain
+
+    b = _bearings([(_R(0), None)] * 3)[i]
+    rng = np.random.default_rng(11 + i)
+    A = jnp.asarray(rng.normal(size=(12, 18)) * 1e-5)  # 18 model DOFs -> (x, xdot)
+    y = jnp.asarray(rng.normal(size=18))
+    t = 0.0021
+    fs = {k: (lambda y, b=b, f=f: f(b, (A @ y)[:6], 1e2 * (A @ y)[6:], t))
+          for k, f in (("custom", lambda b, x, v, t: b.force(x, v, t)), ("plain", _force_plain))}
+    Jf = {k: jax.jit(jax.jacfwd(f))(y) for k, f in fs.items()}
+    Jr = {k: jax.jit(jax.jacrev(f))(y) for k, f in fs.items()}
+    scale = float(jnp.max(jnp.abs(Jf["plain"])))
+    for J in (Jf, Jr):
+        assert float(jnp.max(jnp.abs(J["custom"] - J["plain"]))) <= 1e-12 * scale
+    x, v = (A @ y)[:6], 1e2 * (A @ y)[6:]
+    g = {k: jax.jit(jax.grad(lambda c, f=f: jnp.sum(f(eqx.tree_at(lambda m: m.clearance, b, c),
+                                                      x, v, t) ** 2)))(b.clearance)
+         for k, f in (("custom", lambda b, x, v, t: b.force(x, v, t)), ("plain", _force_plain))}
+    assert float(g["custom"]) == pytest.approx(float(g["plain"]), rel=1e-12)
+    dt = {k: jax.jit(jax.jacfwd(lambda t, f=f: f(b, x, v, t)))(jnp.asarray(t))
+          for k, f in (("custom", lambda b, x, v, t: b.force(x, v, t)), ("plain", _force_plain))}
+    np.testing.assert_allclose(np.asarray(dt["custom"]), np.asarray(dt["plain"]), rtol=1e-12,
+                               atol=1e-12 * float(jnp.max(jnp.abs(dt["plain"]))))
