@@ -109,7 +109,7 @@ def test_cage_speed_follows_tree_at_on_the_speed(rigid_rolling):
     # the run-time element and the lives see it too
     (s,) = [e for e in nonlinear_elements(m2, runtime=True) if isinstance(e, RollingBearingSet)]
     np.testing.assert_allclose(np.asarray(s.table.omega),
-                               [float(b.cage_speed) for b in built.bearings], rtol=1e-14)
+                               [float(built.bearings[i].cage_speed) for i in s.position], rtol=1e-14)
     man = jg.LevelFlight(0.0)
     L1, L2 = jg.static_life(model, man), jg.static_life(m2, man)
     # same static loads (the speed enters the statics only through the torque P/Ω): the
@@ -118,3 +118,54 @@ def test_cage_speed_follows_tree_at_on_the_speed(rigid_rolling):
     for k in L1:
         if k.endswith("_L10h"):
             assert float(L2[k]) == pytest.approx(float(Lb[k]), rel=1e-9)
+
+
+def test_vectorised_log_and_log1p_to_round_off():
+    """The kernel's series for `ln v` and `ln(1 + e)` (rolling._log_normal, _two_atanh)
+    against NumPy's, to a few ulps, over the whole range the contact law uses, with their
+    derivatives."""
+    from jaxgear.rolling import _log_normal, _two_atanh
+
+    rng = np.random.default_rng(3)
+    v = np.concatenate([10.0 ** rng.uniform(-300, 300, 4000), [1e-200, 0.5, 1.0, 2.0, np.sqrt(2.0),
+                        np.nextafter(np.sqrt(2.0), 2.0), 1.0 + 1e-15, 1.0 - 1e-16]])
+    L = np.asarray(jax.jit(_log_normal)(jnp.asarray(v)))
+    np.testing.assert_allclose(L, np.log(v), rtol=4e-16, atol=1e-300)
+    e = np.concatenate([np.exp(-rng.uniform(0.0, 400.0, 4000)), [0.0, 1.0, 1e-300]])
+    L1 = np.asarray(jax.jit(lambda e: _two_atanh(e / (2.0 + e)))(jnp.asarray(e)))
+    np.testing.assert_allclose(L1, np.log1p(e), rtol=4e-16, atol=0.0)
+    dv = jax.vmap(jax.grad(_log_normal))(jnp.asarray(v[:50]))
+    np.testing.assert_allclose(np.asarray(dv), 1.0 / v[:50], rtol=1e-15)
+    de = jax.vmap(jax.grad(lambda e: _two_atanh(e / (2.0 + e))))(jnp.asarray(e[:50]))
+    np.testing.assert_allclose(np.asarray(de), 1.0 / (1.0 + e[:50]), rtol=1e-15)
+
+
+@pytest.mark.slow  # eight compilations per bearing (fast-tier budget)
+@pytest.mark.parametrize("i", [0, 2])
+def test_custom_derivative_of_the_force_equals_the_plain_one(i):
+    """RollingBearing.force's forward derivative (6×6 tangents times the tangent) against
+    differentiating the kernel itself: a Jacobian over more DOFs than six (forward and
+    reverse), a parameter gradient (clearance), the time derivative."""
+    from jaxgear.rolling import _force_plain
+
+    b = _bearings([(_R(0), None)] * 3)[i]
+    rng = np.random.default_rng(11 + i)
+    A = jnp.asarray(rng.normal(size=(12, 18)) * 1e-5)  # 18 model DOFs -> (x, xdot)
+    y = jnp.asarray(rng.normal(size=18))
+    t = 0.0021
+    fs = {k: (lambda y, b=b, f=f: f(b, (A @ y)[:6], 1e2 * (A @ y)[6:], t))
+          for k, f in (("custom", lambda b, x, v, t: b.force(x, v, t)), ("plain", _force_plain))}
+    Jf = {k: jax.jit(jax.jacfwd(f))(y) for k, f in fs.items()}
+    Jr = {k: jax.jit(jax.jacrev(f))(y) for k, f in fs.items()}
+    scale = float(jnp.max(jnp.abs(Jf["plain"])))
+    for J in (Jf, Jr):
+        assert float(jnp.max(jnp.abs(J["custom"] - J["plain"]))) <= 1e-12 * scale
+    x, v = (A @ y)[:6], 1e2 * (A @ y)[6:]
+    g = {k: jax.jit(jax.grad(lambda c, f=f: jnp.sum(f(eqx.tree_at(lambda m: m.clearance, b, c),
+                                                      x, v, t) ** 2)))(b.clearance)
+         for k, f in (("custom", lambda b, x, v, t: b.force(x, v, t)), ("plain", _force_plain))}
+    assert float(g["custom"]) == pytest.approx(float(g["plain"]), rel=1e-12)
+    dt = {k: jax.jit(jax.jacfwd(lambda t, f=f: f(b, x, v, t)))(jnp.asarray(t))
+          for k, f in (("custom", lambda b, x, v, t: b.force(x, v, t)), ("plain", _force_plain))}
+    np.testing.assert_allclose(np.asarray(dt["custom"]), np.asarray(dt["plain"]), rtol=1e-12,
+                               atol=1e-12 * float(jnp.max(jnp.abs(dt["plain"]))))
