@@ -9,14 +9,18 @@ reference is a tight steady state (adaptive period integration to 1e-10, Newton 
 which tests/test_steady.py checks against a long time integration. Compared with it on DTE RMS
 and the four bearing radial loads (mean and p2p; largest relative difference):
 
-- the steady state at default settings (`jg.steady_state(model)`: 64 fixed steps per mesh
-  period, chord iterations);
-- time integrations at the case's default accuracy (`jg.simulate`, rtol 1e-4) from the static
-  state, with the transient grown over `--transients` (whole mesh periods) until the difference
-  is below `--target` (default 1e-4): that shortest transient is "the time integration reaching
-  the same accuracy".
+- the steady state at default settings (`jg.steady_state(model)`); its difference from the
+  reference is its error e_ss;
+- time integrations (`jg.simulate` from the static state, one mesh period kept at 64 samples)
+  at each tolerance of `--rtols` (atol scaled in proportion from the case's 1e-4 / 1e-6),
+  over the transients of `--transient-periods` (whole mesh periods), until the error reaches
+  e_ss or stops falling (the integration's own error floor); the shortest transient reaching
+  it is then found by bisection to ~2.5 %. "The time integration reaching the same accuracy"
+  is the fastest of these (tolerance, transient) pairs that reaches e_ss. `--target` (default
+  1e-4) is reported as well, as a second, looser accuracy.
 
-Both are timed warm (compiled; the best of `--repeats` interleaved runs).
+Both sides against the same reference, timed warm (compiled; best of `--repeats` runs,
+interleaved, in the same process).
 
 `sweep`: `jg.speed_sweep` over `--speeds` speeds from 500 to 10 000 r/min (sweep up), timed
 warm (a first sweep over every tenth speed compiles the variants it needs: the fixed step
@@ -24,9 +28,8 @@ count doubles at low speed; anything still compiled in the timed sweep counts in
 the monodromy matrix carried from speed to speed (the default); `--compare` also times the
 sweep that forms one at every speed and reports how far the two agree.
 
-`single --match-steady`: the time integration's target is the default steady state's own
-error instead of `--target`. The output also holds the warm times of the parts of one
-steady state (`parts_s`: set-up, one period, the monodromy matrix, the Rayleigh–Ritz check).
+The `single` output also holds the warm times of the parts of one steady state (`parts_s`:
+set-up, one period, the monodromy matrix, the Rayleigh–Ritz check).
 
 `hb`: shooting against an alternating-frequency/time harmonic balance (AFT-HB) on the
 single-DOF gear pair with backlash (`jg.steady.BacklashOscillator`), in contact and with
@@ -43,6 +46,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import time
 
@@ -68,12 +72,6 @@ def _model(mesh_mm: float):
 
 def _rel(a, b):
     return max(abs(float(a[k]) - float(b[k])) / abs(float(b[k])) for k in KEYS)
-
-
-def _ti(model, man, tr):
-    f_m = model.f_mesh
-    return jg.simulate(model, man, transient=tr, duration=1 / f_m, sample_rate=64 * f_m,
-                       max_steps=10_000_000)
 
 
 def _breakdown(model, man, repeats):
@@ -112,6 +110,61 @@ def _breakdown(model, man, repeats):
     return out
 
 
+def _ti_rtol(model, man, tr, rtol):
+    """`_ti` with the case's tolerances scaled to `rtol` (atol in the same proportion)."""
+    import diffrax as dfx
+
+    s = model.settings
+    f_m = model.f_mesh
+    ctl = dfx.PIDController(rtol=rtol, atol=s.atol * rtol / s.rtol, pcoeff=0.3, icoeff=0.4,
+                            dtmax=0.25 / f_m)
+    return jg.simulate(model, man, transient=tr, duration=1 / f_m, sample_rate=64 * f_m,
+                       max_steps=10_000_000, stepsize_controller=ctl)
+
+
+def _scan_transients(model, man, ref, rtol, periods, targets):
+    """Errors of the time integration at `rtol` over the transients `periods` (mesh periods,
+    ascending) until every target is reached or the error stops falling (the integration's
+    own floor); then, for each target, the shortest whole number of periods reaching it
+    (bisection between the last grid point above and the first below)."""
+    f_m = model.f_mesh
+    err_at = {}
+
+    def err(n):
+        if n not in err_at:
+            r = _ti_rtol(model, man, n / f_m, rtol)
+            err_at[n] = (_rel(jg.summarize(r), ref), int(r.num_steps))
+            print(json.dumps({"rtol": rtol, "transient_periods": n,
+                              "rel_err": err_at[n][0], "steps": err_at[n][1]}), flush=True)
+        return err_at[n][0]
+
+    best, stall = math.inf, 0
+    for n in periods:
+        e = err(n)
+        if all(min(v[0] for v in err_at.values()) <= t for t in targets):
+            break
+        stall = stall + 1 if e > 0.8 * best else 0
+        best = min(best, e)
+        if stall >= 3:  # the integration's own error floor: a longer transient does not help
+            break
+    found = {}
+    for t in targets:
+        ok = sorted(n for n, (e, _) in err_at.items() if e <= t)
+        if not ok:
+            found[t] = None
+            continue
+        hi = ok[0]
+        lo = max([n for n in err_at if n < hi], default=0)
+        while hi - lo > max(2, hi // 40):  # to ~2.5 % of the transient
+            mid = (lo + hi) // 2
+            if err(mid) <= t:
+                hi = mid
+            else:
+                lo = mid
+        found[t] = hi
+    return found, {n: v for n, v in sorted(err_at.items())}
+
+
 def single(args):
     load0 = os.getloadavg()[0]
     model = _model(args.mesh_size_mm)
@@ -122,38 +175,50 @@ def single(args):
     ss = jg.steady_state(model, man)  # compile
     err_ss = _rel(jg.summarize(ss.response), ref)
     f_m = model.f_mesh
-    found, err_ti = None, None
-    if args.match_steady:  # the time integration must reach the steady state's own error
-        args.target = max(err_ss, 1e-12)
-    for tr in args.transients:
-        tr = round(tr * f_m) / f_m
-        err = _rel(jg.summarize(_ti(model, man, tr)), ref)
-        print(json.dumps({"transient_s": tr, "rel_err": err}), flush=True)
-        if err <= args.target:
-            found, err_ti = tr, err
-            break
-    t_ss, t_ti = [], []
+    # the time integration must reach the steady state's own error (and, for comparison with
+    # the earlier figures, --target)
+    targets = sorted({err_ss, args.target}) if args.target else [err_ss]
+    periods = args.transient_periods
+    scans, found = {}, {}
+    for rtol in args.rtols:
+        fnd, errs = _scan_transients(model, man, ref, rtol, periods, targets)
+        scans[rtol] = errs
+        for t, n in fnd.items():
+            if n is not None:
+                found.setdefault(t, []).append((rtol, n))
+    # timing: the steady state and every (rtol, shortest transient) that reached a target,
+    # interleaved, best of --repeats, warm
+    cands = sorted({c for v in found.values() for c in v})
+    for rtol, n in cands:  # warm
+        jax.block_until_ready(_ti_rtol(model, man, n / f_m, rtol).q)
+    t_ss, t_ti = [], {c: [] for c in cands}
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         s = jg.steady_state(model, man)
         jax.block_until_ready(s.metrics)
         t_ss.append(time.perf_counter() - t0)
-        if found is not None:
+        for rtol, n in cands:
             t0 = time.perf_counter()
-            r = _ti(model, man, found)
+            r = _ti_rtol(model, man, n / f_m, rtol)
             jax.block_until_ready(r.q)
-            t_ti.append(time.perf_counter() - t0)
+            t_ti[(rtol, n)].append(time.perf_counter() - t0)
+    per_target = {}
+    for t in targets:
+        rows = [{"rtol": rtol, "transient_periods": n, "transient_s": n / f_m,
+                 "rel_err": scans[rtol][n][0], "steps": scans[rtol][n][1],
+                 "time_s": min(t_ti[(rtol, n)])} for rtol, n in found.get(t, [])]
+        fastest = min(rows, key=lambda r: r["time_s"]) if rows else None
+        per_target[f"{t:.3g}"] = {"candidates": rows, "fastest": fastest,
+                                  "speedup": fastest["time_s"] / min(t_ss) if fastest else None}
     parts = _breakdown(model, man, args.repeats)
     return {"figure": "steady_vs_time_integration", "case": "agb_linear", "parts_s": parts,
             "mesh_size_mm": args.mesh_size_mm, "n_dof": model.n_dof, "n_modes": model.n_modes,
             "f_mesh_Hz": f_m, "iterations": int(ss.orbit.newton_steps),
             "jacobians": int(ss.orbit.jacobians),
             "max_floquet_multiplier": float(np.max(np.abs(np.asarray(ss.orbit.multipliers)))),
-            "steady_rel_err": err_ss, "steady_s": min(t_ss), "transient_for_target_s": found,
-            "time_integration_rel_err": err_ti,
-            "time_integration_steps": int(r.num_steps) if found is not None else None,
-            "time_integration_s": min(t_ti) if t_ti else None,
-            "speedup": (min(t_ti) / min(t_ss)) if t_ti else None, "target_rel": args.target,
+            "steady_rel_err": err_ss, "steady_s": min(t_ss), "steady_all_s": t_ss,
+            "targets": per_target,
+            "scans": {str(r): {str(n): v for n, v in e.items()} for r, e in scans.items()},
             "cpus": os.cpu_count(), "load_start": load0, "load_end": os.getloadavg()[0]}
 
 
@@ -277,13 +342,16 @@ def main():
     p.add_argument("--mesh-size-mm", type=float, default=20.0)
     p.add_argument("--speeds", type=int, default=200)
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--target", type=float, default=1e-4)
-    p.add_argument("--transients", type=lambda s: [float(x) for x in s.split(",")],
-                   default=[0.025 * k for k in range(4, 61)])
+    p.add_argument("--target", type=float, default=1e-4,
+                   help="single: a second target error besides the steady state's own (0: none)")
+    p.add_argument("--rtols", type=lambda s: [float(x) for x in s.split(",")],
+                   default=[1e-4, 1e-5, 1e-6, 1e-7],
+                   help="single: tolerances of the time integrations scanned")
+    p.add_argument("--transient-periods", type=lambda s: [int(x) for x in s.split(",")],
+                   default=[40, 60, 80, 100, 120, 150, 180, 210, 250, 300, 350, 400, 500, 600,
+                            800], help="single: transients scanned, in mesh periods")
     p.add_argument("--method", choices=("newton", "chord"), default="chord")
     p.add_argument("--predictor", choices=("secant", "previous"), default="secant")
-    p.add_argument("--match-steady", action="store_true",
-                   help="single: the target is the default steady state's own error")
     p.add_argument("--compare", action="store_true",
                    help="sweep: also time the sweep that forms a monodromy matrix at every speed")
     p.add_argument("--out", default=None)

@@ -144,6 +144,9 @@ class _Shooting(eqx.Module):
     contraction: float
     floquet_tol: float
     t0: float
+    # (setup, apply) of a structured monodromy product (fixed steps only): setup(args) → aux,
+    # apply(aux, y, W, args, t0, period, n) → (P(y), ∂P/∂y W); None: forward-mode AD
+    tangent_map: Any = eqx.field(static=True, default=None)
 
 
 def _fixed_steps(vector_field, y0, args, t0, period, n, every=None):
@@ -190,12 +193,13 @@ def _value_and_monodromy(vector_field, y, args, period, dtmax, cfg):
     return py, J, ok
 
 
-def _ritz(pmap, y, J, tol, k):
+def _ritz(jmul, y, J, tol, k):
     """Rayleigh–Ritz check of the dominant Floquet multipliers of `J` at the solution `y`.
 
     Q: an orthonormal basis of the real and imaginary parts of the eigenvectors of the
     `k + 1` largest multipliers of J (one of each conjugate pair: 2k + 2 columns); `J(y) Q`
-    by one jvp per column (the exact monodromy matrix on that subspace). Returns whether the
+    = `jmul(y, Q)` (the exact monodromy matrix on that subspace: one jvp per column, or the
+    structured product). Returns whether the
     2k largest Ritz pairs (λ, x = Q z) of `Qᵀ J(y) Q` (the last pair of the subspace is the
     least accurate: it is not checked) have the residual ‖J(y)x − λx‖ ≤ `tol`, and J
     updated to act as J(y) on span Q (`J + (J(y)Q − JQ)Qᵀ`): its eigenvalues are the
@@ -206,8 +210,7 @@ def _ritz(pmap, y, J, tol, k):
     top = jnp.argsort(key)[:k + 1]
     W = jnp.concatenate([V[:, top].real, V[:, top].imag], axis=1)
     Q, _ = jnp.linalg.qr(W)
-    JQ = jax.vmap(lambda w: jax.jvp(lambda z: pmap(z)[0], (y,), (w,))[1], in_axes=1,
-                  out_axes=1)(Q)
+    JQ = jmul(y, Q)
     lam, Z = jnp.linalg.eig(Q.T @ JQ)
     X = Q.astype(Z.dtype) @ Z
     res = jnp.linalg.norm(JQ.astype(Z.dtype) @ Z - X * lam[None, :], axis=0) / jnp.maximum(
@@ -233,9 +236,24 @@ def _shoot(inputs):
     def pmap(z):
         return _period_map(vector_field, z, args, period, dtmax, cfg)
 
+    tm = cfg.tangent_map if cfg.fixed_steps is not None else None
+    aux = tm[0](args) if tm is not None else None
+
+    def value_and_monodromy(y):
+        if tm is None:
+            return _value_and_monodromy(vector_field, y, args, period, dtmax, cfg)
+        p, J = tm[1](aux, y, eye, args, cfg.t0, period, cfg.fixed_steps)
+        return p, J, jnp.all(jnp.isfinite(p))
+
+    def jmul(y, W):
+        if tm is None:
+            return jax.vmap(lambda w: jax.jvp(lambda z: pmap(z)[0], (y,), (w,))[1], in_axes=1,
+                            out_axes=1)(W)
+        return tm[1](aux, y, W, args, cfg.t0, period, cfg.fixed_steps)[1]
+
     def evaluate(y, J, yJ, nj, need_j):
         def with_j(_):
-            p, Jn, ok = _value_and_monodromy(vector_field, y, args, period, dtmax, cfg)
+            p, Jn, ok = value_and_monodromy(y)
             return p, Jn, y, nj + 1, ok
 
         def without(_):
@@ -252,7 +270,7 @@ def _shoot(inputs):
         # (on the matrix as formed or given, Jb: Broyden's updates serve the iterations only)
         near = jnp.max(jnp.abs(y - yJ)) <= scale
         return jax.lax.cond(near, lambda _: (jnp.asarray(True), J),
-                            lambda _: _ritz(pmap, y, Jb, cfg.floquet_tol, k_ritz), None)
+                            lambda _: _ritz(jmul, y, Jb, cfg.floquet_tol, k_ritz), None)
 
     inf = jnp.asarray(jnp.inf)
     have_J0 = jnp.asarray(have_J0)
@@ -328,6 +346,7 @@ def periodic_orbit(
     floquet_tol: float = 1e-3,
     monodromy_guess: Float[ArrayLike, "d d"] | None = None,
     use_guess: ArrayLike = True,
+    tangent_map: tuple[Callable, Callable] | None = None,
 ) -> PeriodicOrbit:
     r"""A periodic orbit of `dy/dt = vector_field(t, y, args)` of period `period` by shooting.
 
@@ -371,6 +390,11 @@ def periodic_orbit(
       settings of an adaptive period integration; `fixed_steps`: equal steps per period.
     - `newton_steps`: iteration limit; `method`, `contraction`, `floquet_tol`,
       `monodromy_guess`, `use_guess` (a traced bool is fine): above.
+    - `tangent_map`: with `fixed_steps`, a structured product with the monodromy matrix
+      instead of forward-mode differentiation through the period: a pair `(setup, apply)`,
+      `setup(args)` → `aux` (once per solve), `apply(aux, y, W, args, t0, period, n)` →
+      `(P(y), ∂P/∂y · W)` for a `(d, c)` block `W` (the gearbox's is the variational equation
+      in modal coordinates, docs/steady-state.md#method-shooting); default: `jax.jacfwd`.
 
     **Returns:** :class:`PeriodicOrbit` (never raises: see `converged`).
     """
@@ -385,7 +409,7 @@ def periodic_orbit(
                     ode_atol=float(ode_atol), max_steps=int(max_steps),
                     newton_steps=int(newton_steps), fixed_steps=fixed_steps, method=method,
                     contraction=float(contraction), floquet_tol=float(floquet_tol),
-                    t0=float(t0))
+                    t0=float(t0), tangent_map=tangent_map)
     d = y_guess.shape[0]
     if monodromy_guess is None:
         J0, have = jnp.zeros((d, d)), jnp.asarray(False)
@@ -533,6 +557,143 @@ def _gearbox_field(t, y, args):
     """The reduced right-hand side of `jaxgear.solve` with the mesh force's time term in its
     derivatives (:func:`_mesh_time_term`; the values are those of `reduced_vector_field`)."""
     return reduced_vector_field(t, y, args) + _mesh_time_term(t, y, args)
+
+
+# ------------------------------------------- the monodromy matrix in modal coordinates
+
+
+class _ModalFrame(eqx.Module):
+    """The linear part of the scaled reduced field in real modal form, and the channels of the
+    nonlinear elements in those coordinates (built once per solve by :func:`_modal_frame`).
+
+    `X` (d, d): y = X z, the real and imaginary parts of the eigenvectors of the constant
+    linear part L (one column each per conjugate pair), `Xinv` its inverse; `diag`, `up`,
+    `lo` (d,): the tridiagonal band of Xinv L X (2 × 2 blocks of the pairs); `R` (d, d): the
+    rest, applied only when `dense` (the modal form failed its check, X = I: the plain form).
+    Per element: `H`, `Hd` (k, d), the element's q and q̇ per unit z; `Bz` (d, k): z-rate per
+    unit generalised force.
+    """
+
+    X: Array
+    Xinv: Array
+    diag: Array
+    up: Array
+    lo: Array
+    R: Array
+    dense: Array
+    H: tuple
+    Hd: tuple
+    Bz: tuple
+
+
+def _modal_frame(args) -> _ModalFrame:
+    """:class:`_ModalFrame` of the reduced system `args = (maneuver, reduced)`.
+
+    L = ∂f/∂y of the linear terms of the scaled field (y = [η/s, η̇/(s w)]):
+    [[0, w I], [−A_K/w, −A_C]], A_lin = [A_K, A_C]. Its eigenvectors give the real modal
+    basis; the basis is used when Xinv L X is tridiagonal to 1e-10 of |L| and X is well
+    conditioned (‖X‖₁‖X⁻¹‖₁ ≤ 1e8), otherwise X = I (the dense linear part)."""
+    red = jax.lax.stop_gradient(args[1])
+    m = red.Phi.shape[1]
+    d = 2 * m
+    s, w = _Q_SCALE, red.w_ref
+    A_K, A_C = red.A_lin[:, :m], red.A_lin[:, m:]
+    L = jnp.concatenate([jnp.concatenate([jnp.zeros((m, m)), w * jnp.eye(m)], axis=1),
+                         jnp.concatenate([-A_K / w, -A_C], axis=1)], axis=0)
+    eye = jnp.eye(d)
+    i, j = np.indices((d, d))
+    band = jnp.asarray(np.abs(i - j) <= 1)
+    if jax.default_backend() == "cpu":  # a general eigensolver (LAPACK geev)
+        lam, V = jnp.linalg.eig(L)
+        # a conjugate pair (adjacent in geev's order) gives the real and imaginary parts
+        X = jnp.where(lam.imag[None, :] < 0.0, V.imag, V.real)
+        Xinv = jnp.linalg.inv(X)
+        Lz = Xinv @ L @ X
+        scale = jnp.max(jnp.abs(L))
+        cond = (jnp.max(jnp.sum(jnp.abs(X), axis=0))
+                * jnp.max(jnp.sum(jnp.abs(Xinv), axis=0)))
+        ok = (jnp.all(jnp.isfinite(Lz)) & jnp.all(jnp.isfinite(Xinv))
+              & (jnp.max(jnp.abs(jnp.where(band, 0.0, Lz))) <= 1e-10 * scale)
+              & (jnp.max(jnp.abs(X @ Xinv - eye)) <= 1e-10) & (cond <= 1e8))
+        X, Xinv, Lz = (jnp.where(ok, a, b) for a, b in ((X, eye), (Xinv, eye), (Lz, L)))
+    else:
+        ok, X, Xinv, Lz = jnp.asarray(False), eye, eye, L
+    R = jnp.where(ok, 0.0, jnp.where(band, 0.0, Lz))
+    diag = jnp.diagonal(Lz)
+    up = jnp.concatenate([jnp.diagonal(Lz, 1), jnp.zeros(1)])
+    lo = jnp.concatenate([jnp.zeros(1), jnp.diagonal(Lz, -1)])
+    Xe, Xd = s * X[:m], (s * w) * X[m:]
+    Bout = Xinv[:, m:] / (s * w)
+    return _ModalFrame(X=X, Xinv=Xinv, diag=diag, up=up, lo=lo, R=R, dense=~ok,
+                       H=tuple(P @ Xe for P in red.el_Phi),
+                       Hd=tuple(P @ Xd for P in red.el_Phi),
+                       Bz=tuple(Bout @ B for B in red.el_B))
+
+
+def _modal_tangent(t, y, Z, args, fr: _ModalFrame):
+    r"""∂f/∂y (t, y) X Z in modal coordinates (Xinv of it): the tangent columns `Z` (d, c) of
+    the scaled reduced field, without forming the dense linear part or the elements' full
+    Jacobians.
+
+    The linear part is the band of Xinv L X. The run-time mesh force's derivative is
+    $dg = -V(∂_qF_n\cdot dq + ∂_{\dot q}F_n\cdot d\dot q) - F_n V'(e_d\cdot dq)$
+    (jaxgear.gear.runtime: the partials in closed form), rank two: its columns cost two
+    row-vector products and two outer products. Other elements (nonlinear bearings) and the
+    base loads of a rotating maneuver that is not folded into the linear part go through
+    forward-mode differentiation, column by column (vmapped)."""
+    maneuver, red = args
+    m = red.Phi.shape[1]
+    s, w = _Q_SCALE, red.w_ref
+    eta = y[:m] * s
+    etad = y[m:] * (s * w)
+    dZ = fr.diag[:, None] * Z + fr.up[:, None] * jnp.roll(Z, -1, axis=0) \
+        + fr.lo[:, None] * jnp.roll(Z, 1, axis=0)
+    dZ = jax.lax.cond(fr.dense, lambda: dZ + fr.R @ Z, lambda: dZ)
+    ramp = startup_ramp(t, red.t_ramp)
+    for el, q0, P, H, Hd, Bz in zip(red.elements, red.el_q_s, red.el_Phi, fr.H, fr.Hd, fr.Bz):
+        q, qd = q0 + P @ eta, P @ etad
+        fm = getattr(el, "force_model", None)
+        if isinstance(fm, RuntimeMesh):
+            _, (V, Vp, F, F_q, F_qd) = _runtime_mesh_force(fm, t, q, qd, ramp, partials=True)
+            a = H.T @ F_q + Hd.T @ F_qd
+            b = H.T @ fm.e_d
+            dZ = dZ - jnp.outer(Bz @ V, a @ Z) - jnp.outer(F * (Bz @ Vp), b @ Z)
+        else:
+            def force(qq, qqd, el=el):
+                return el.generalized_force(t, qq, qqd, ramp)
+
+            dG = jax.vmap(lambda dq, dqd, x=(q, qd), f=force: jax.jvp(f, x, (dq, dqd))[1],
+                          in_axes=1, out_axes=1)(H @ Z, Hd @ Z)
+            dZ = dZ + Bz @ dG
+    if maneuver.rotating and not red.base_folded:  # node motions enter the base loads
+        def base_acc(e, ed):
+            u, ud = red.u_s + red.Phi_P @ e, red.Phi_P @ ed
+            return red.base.add_to(jnp.zeros(m), maneuver, t, u, ud)
+
+        dA = jax.vmap(lambda de, ded: jax.jvp(base_acc, (eta, etad), (de, ded))[1],
+                      in_axes=1, out_axes=1)((s * fr.X[:m]) @ Z, (s * w) * fr.X[m:] @ Z)
+        dZ = dZ + (fr.Xinv[:, m:] / (s * w)) @ dA
+    return jnp.where(red.valid, dZ, 0.0)
+
+
+def _modal_field(t, yz, a):
+    """The scaled reduced field and its variational equation in modal coordinates (the
+    augmented state (y, Z); `a = (args, frame)`)."""
+    args, fr = a
+    y, Z = yz
+    return _gearbox_field(t, y, args), _modal_tangent(t, y, Z, args, fr)
+
+
+def _modal_monodromy_times(fr, y, W, args, t0, period, n):
+    """P(y) and ∂P/∂y W over `n` fixed steps from `t0`: the variational equation integrated
+    with the period (the same Tsitouras steps, so the product is the derivative of the
+    discrete map, to round-off), in modal coordinates."""
+    yT, ZT = _fixed_steps(_modal_field, (y, fr.Xinv @ W), (args, fr), t0, period, n)
+    return yT, fr.X @ ZT
+
+
+#: the structured monodromy product of the gearbox (periodic_orbit's `tangent_map`)
+_MODAL_TANGENT = (_modal_frame, _modal_monodromy_times)
 
 
 # --------------------------------------------------------------------------- periods
@@ -702,6 +863,7 @@ class _Settings:
     steps: int | None = None  # equal steps per excitation period (None: adaptive)
     contraction: float = 0.05
     floquet_tol: float = 1e-3
+    monodromy: str = "modal"  # the monodromy product: "modal" (structured) or "jacfwd"
 
 
 #: the largest h·ω_max of the fixed-step period map (Tsit5 is stable to ≈ 3.3 on the
@@ -739,7 +901,8 @@ def _solve(model, maneuver, y_guess, st: _Settings, J0=None, have_J0=True):
                            atol=st.atol, ode_rtol=st.ode_rtol, ode_atol=st.ode_atol,
                            dtmax=ode[2], max_steps=st.max_steps, newton_steps=st.newton_steps,
                            method=st.method, fixed_steps=st.steps, contraction=st.contraction,
-                           floquet_tol=st.floquet_tol, monodromy_guess=J0, use_guess=have_J0)
+                           floquet_tol=st.floquet_tol, monodromy_guess=J0, use_guess=have_J0,
+                           tangent_map=_MODAL_TANGENT if st.monodromy == "modal" else None)
     orbit = eqx.tree_at(lambda o: o.converged, orbit, orbit.converged & s.valid)
     return s, period, ode, orbit
 
@@ -795,6 +958,12 @@ def _settings(model, maneuver, runouts, max_periods, samples_per_mesh_period, rt
                             _steps(model, n, steps_per_mesh_period))
 
 
+def _check_monodromy(monodromy, where):
+    if monodromy not in ("modal", "jacfwd"):
+        raise ValueError(f"{where}: monodromy={monodromy!r}; expected 'modal' or 'jacfwd'")
+    return monodromy
+
+
 def _initial_guess(model, guess):
     m = model.n_modes
     if guess is None:
@@ -824,6 +993,7 @@ def steady_state(
     max_steps: int = 200_000,
     method: Literal["newton", "chord"] = "chord",
     steps_per_mesh_period: int | None = 64,
+    monodromy: Literal["modal", "jacfwd"] = "modal",
     throw: bool = True,
 ) -> SteadyState:
     """The periodic steady state of `model` under a time-invariant `maneuver` (docs/steady-state.md).
@@ -848,6 +1018,10 @@ def steady_state(
     - `newton_steps`: Newton iteration limit; `max_steps`: adaptive step limit.
     - `method`: `"chord"` (the monodromy matrix kept while the residual contracts) or
       `"newton"` (a new one at every iteration); :func:`periodic_orbit`.
+    - `monodromy`: how the monodromy matrix is formed with fixed steps: `"modal"` (the
+      variational equation in modal coordinates, the mesh's derivative as its rank-two
+      closed form) or `"jacfwd"` (forward-mode differentiation through the period); the
+      same matrix to round-off (docs/steady-state.md#method-shooting).
     - `throw`: raise a one-line error when Newton did not converge (otherwise see
       `result.converged`).
 
@@ -859,6 +1033,7 @@ def steady_state(
     model, st = _settings(model, maneuver, runouts, max_periods, samples_per_mesh_period, rtol,
                           atol, ode_rtol, ode_atol, newton_steps, max_steps, "steady_state",
                           method, steps_per_mesh_period)
+    st = dataclasses.replace(st, monodromy=_check_monodromy(monodromy, "steady_state"))
     y_guess = _initial_guess(model, initial_guess)
     s, period, orbit, (ts, q, qdot, accel, mesh_out, loads) = _steady_core(
         model, maneuver, y_guess, st)
@@ -987,6 +1162,7 @@ def speed_sweep(
     predictor: Literal["secant", "previous"] = "secant",
     reuse_monodromy: bool = True,
     contraction: float = 0.5,
+    monodromy: Literal["modal", "jacfwd"] = "modal",
     progress: Callable[[int, float], None] | None = None,
 ) -> SpeedSweep:
     """Steady states over input speeds with continuation (docs/steady-state.md#speed-sweeps).
@@ -994,7 +1170,7 @@ def speed_sweep(
     **Arguments:**
 
     - `model`, `maneuver`, `runouts`, `max_periods`, tolerances, `method`,
-      `steps_per_mesh_period`: as :func:`steady_state`.
+      `steps_per_mesh_period`, `monodromy`: as :func:`steady_state`.
     - `rpm`: input speeds, r/min (finite, > 0); sorted ascending for `direction="up"`,
       descending for `"down"`.
     - `predictor`: the Newton start at each speed: `"secant"` (linear extrapolation from the
@@ -1027,7 +1203,8 @@ def speed_sweep(
     model, st = _settings(model, maneuver, runouts, max_periods, samples_per_mesh_period, rtol,
                           atol, ode_rtol, ode_atol, newton_steps, max_steps, "speed_sweep",
                           method, steps_per_mesh_period)
-    st = dataclasses.replace(st, contraction=float(contraction))
+    st = dataclasses.replace(st, contraction=float(contraction),
+                             monodromy=_check_monodromy(monodromy, "speed_sweep"))
     f_m0 = float(model.mesh.mesh.f_m)
     y = jnp.zeros(2 * model.n_modes)
     J_prev, have_J = jnp.zeros((y.shape[0], y.shape[0])), False

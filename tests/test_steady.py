@@ -265,3 +265,66 @@ def test_cli_speed_sweep_writes_table_and_figure(tmp_path):
     assert all(r["converged"] == "1" for r in data)
     # one branch here: both directions give the same steady state
     assert float(data[1]["dte_std"]) == pytest.approx(float(data[2]["dte_std"]), rel=1e-5)
+
+
+def _both_monodromies(model, man, y):
+    """The monodromy matrix at `y` by forward-mode differentiation through the fixed-step
+    period and by the modal variational equation (jaxgear.steady._modal_monodromy_times)."""
+    from jaxgear import steady as S
+
+    n = S._steps(model, 1, 64)
+    per = 1.0 / model.f_mesh
+
+    @eqx.filter_jit
+    def both(model, man, y):
+        a = (man, S._system(model, man))
+        J_ad = jax.jacfwd(lambda z: S._fixed_steps(S._gearbox_field, z, a, 0.0, per, n))(y)
+        fr = S._modal_frame(a)
+        p, J_mo = S._modal_monodromy_times(fr, y, jnp.eye(y.shape[0]), a, 0.0, per, n)
+        p_ad = S._fixed_steps(S._gearbox_field, y, a, 0.0, per, n)
+        return J_ad, J_mo, p_ad, p, fr.dense
+
+    return both(model, man, y)
+
+
+class _UnfoldedRotatingBase(jg.RotatingBase):
+    steady = False  # the base loads stay in the right-hand side (not folded into A_lin)
+
+
+@pytest.mark.slow
+def test_modal_monodromy_equals_forward_mode(agb_periodic):
+    """The structured monodromy matrix (modal coordinates, the mesh's rank-two derivative) is
+    the derivative of the same discrete period map as forward-mode AD: equal to round-off,
+    at a state off the orbit, for level flight, a folded centrifuge and a rotating base whose
+    loads stay state-dependent in the field (the generic jvp path)."""
+    m, ss = agb_periodic
+    y = ss.orbit.y0 * 1.3 + 0.05
+    for man in (jg.LevelFlight(), jg.PeriodicLoad(jg.RotatingBase(1.0, 60.0), 100.0, order=2.0),
+                _UnfoldedRotatingBase(1.0, 60.0)):
+        J_ad, J_mo, p_ad, p, dense = _both_monodromies(m, man, y)
+        assert not bool(dense)  # the modal form held (tridiagonal, well conditioned)
+        scale = float(jnp.max(jnp.abs(J_ad)))
+        assert float(jnp.max(jnp.abs(J_mo - J_ad))) < 1e-9 * scale, type(man).__name__
+        assert float(jnp.max(jnp.abs(p - p_ad))) <= 1e-12 * float(jnp.max(jnp.abs(p_ad)))
+    # the steady state with either product: the same orbit (to the Newton tolerance) and
+    # multipliers
+    ad = jg.steady_state(m, jg.LevelFlight(), monodromy="jacfwd")
+    assert float(ad.metrics["dte_rms"]) == pytest.approx(float(ss.metrics["dte_rms"]), rel=1e-6)
+    np.testing.assert_allclose(np.abs(ad.orbit.multipliers[:6]), np.abs(ss.orbit.multipliers[:6]),
+                               atol=1e-6)
+    with pytest.raises(ValueError, match="monodromy='exact'"):
+        jg.steady_state(m, jg.LevelFlight(), monodromy="exact")
+
+
+@pytest.mark.slow
+def test_modal_monodromy_with_rolling_bearings():
+    """The generic element path of the modal product (nonlinear bearings through vmapped
+    jvps): the rolling-bearing AGB on rigid ground, against forward-mode AD."""
+    import dataclasses
+
+    case = dataclasses.replace(jg.cases.agb(), casing=jg.RigidCasing())
+    m = without_runouts(jg.build(case))
+    y = jnp.full(2 * m.n_modes, 0.02)
+    J_ad, J_mo, _, _, dense = _both_monodromies(m, jg.LevelFlight(), y)
+    assert not bool(dense)
+    assert float(jnp.max(jnp.abs(J_mo - J_ad))) < 1e-9 * float(jnp.max(jnp.abs(J_ad)))
