@@ -317,6 +317,24 @@ def _static_jit(model, maneuver, t, rtol, atol, max_steps, throw):
                         "jaxgear.static_equilibrium: " + RESULTS[RESULTS.static_equilibrium_failed])
 
 
+def inverse(A: Float[Array, "k k"]) -> Float[Array, "k k"]:
+    """The inverse of a small dense matrix, column by column: one LU factorisation
+    (`jax.scipy.linalg.lu_factor`) and a `lax.map` of single-vector `lu_solve`s.
+
+    The same arithmetic as `jnp.linalg.inv` (LU with partial pivoting, forward and back
+    substitution) column by column, so the inverse agrees with it to round-off; but every
+    substitution is a matrix–vector (level-2) LAPACK/BLAS call. `jnp.linalg.inv` solves all
+    columns at once, a level-3 call that the multi-threaded OpenBLAS behind jaxlib's CPU
+    kernels runs on its thread pool: measured on the 2-core machine with other processes
+    running, 24–44 ms for a 43 × 43 or 86 × 86 inverse instead of 0.05–0.25 ms (0.11 ms with
+    `OPENBLAS_NUM_THREADS=1`), while this form took 0.1–0.6 ms either way. `jnp.linalg.inv`
+    was most of the reduced system's set-up (benchmarks/README.md#steady-state-and-speed-sweeps).
+    """
+    lu_piv = jax.scipy.linalg.lu_factor(A)
+    eye = jnp.eye(A.shape[0], dtype=A.dtype)
+    return jax.lax.map(lambda e: jax.scipy.linalg.lu_solve(lu_piv, e), eye).T
+
+
 def startup_ramp(t, t_ramp):
     """Smooth start-up ramp 0 → 1 over [0, t_ramp] (C¹ smoothstep; exactly 1 afterwards)."""
     x = jnp.clip(t / jnp.maximum(t_ramp, 1e-30), 0.0, 1.0)
@@ -363,7 +381,7 @@ def reduce_system(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> Reduced
     Kr = Phi.T @ K @ Phi
     omega = model.basis_omega
     Cr = Phi.T @ C @ Phi + 2.0 * model.modal_damping_ratio * jnp.diag(omega)
-    Minv = jnp.linalg.inv(Mr)
+    Minv = inverse(Mr)  # (not jnp.linalg.inv: see `inverse`)
     A_lin = Minv @ jnp.concatenate([Kr, Cr], axis=1)
     c = Minv @ (Phi.T @ (K @ q_s - model.torque_vector()))
     base = model.base_loads().project(Minv, Phi)

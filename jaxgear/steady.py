@@ -75,6 +75,7 @@ from .solve import (
     reduced_vector_field,
     startup_ramp,
 )
+from .solve import inverse as _inverse
 from .units import RPM
 
 try:  # the implicit-function-theorem rule of optimistix.ImplicitAdjoint
@@ -607,7 +608,7 @@ def _modal_frame(args) -> _ModalFrame:
         lam, V = jnp.linalg.eig(L)
         # a conjugate pair (adjacent in geev's order) gives the real and imaginary parts
         X = jnp.where(lam.imag[None, :] < 0.0, V.imag, V.real)
-        Xinv = jnp.linalg.inv(X)
+        Xinv = _inverse(X)  # (a level-2 form of jnp.linalg.inv: jaxgear.solve.inverse)
         Lz = Xinv @ L @ X
         scale = jnp.max(jnp.abs(L))
         cond = (jnp.max(jnp.sum(jnp.abs(X), axis=0))
