@@ -191,12 +191,17 @@ def single(args):
     cands = sorted({c for v in found.values() for c in v})
     for rtol, n in cands:  # warm
         jax.block_until_ready(_ti_rtol(model, man, n / f_m, rtol).q)
-    t_ss, t_ti = [], {c: [] for c in cands}
+    t_ss, t_ad, t_ti = [], [], {c: [] for c in cands}
+    jax.block_until_ready(jg.steady_state(model, man, monodromy="jacfwd").metrics)  # warm
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         s = jg.steady_state(model, man)
         jax.block_until_ready(s.metrics)
         t_ss.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()  # the same with the monodromy matrix by forward-mode AD
+        s = jg.steady_state(model, man, monodromy="jacfwd")
+        jax.block_until_ready(s.metrics)
+        t_ad.append(time.perf_counter() - t0)
         for rtol, n in cands:
             t0 = time.perf_counter()
             r = _ti_rtol(model, man, n / f_m, rtol)
@@ -217,6 +222,7 @@ def single(args):
             "jacobians": int(ss.orbit.jacobians),
             "max_floquet_multiplier": float(np.max(np.abs(np.asarray(ss.orbit.multipliers)))),
             "steady_rel_err": err_ss, "steady_s": min(t_ss), "steady_all_s": t_ss,
+            "steady_jacfwd_s": min(t_ad),
             "targets": per_target,
             "scans": {str(r): {str(n): v for n, v in e.items()} for r, e in scans.items()},
             "cpus": os.cpu_count(), "load_start": load0, "load_end": os.getloadavg()[0]}

@@ -12,7 +12,9 @@ $$r(y_0) = P(y_0) - y_0 = 0,$$
 solved by Newton / chord iterations with an LU solve of $\partial P/\partial y_0 - I$. The
 period map is 64 fixed Tsit5 steps per mesh period (a `lax.scan`; doubled at low speed for
 the explicit method's stability), the monodromy matrix $\partial P/\partial y_0$ is formed
-by forward-mode differentiation through it (all columns at once) and kept, with Broyden's
+from the variational equation integrated with the period in the modal coordinates of the
+linear part (:func:`_modal_tangent`; `monodromy="jacfwd"`: forward-mode differentiation
+through the period, all columns at once; the same matrix to round-off) and kept, with Broyden's
 rank-one update after each step, while the residual contracts (`method="chord"`, the
 default). The solution is differentiated by the implicit
 function theorem (`optimistix.internal.implicit_jvp`, the rule of
@@ -355,7 +357,8 @@ def periodic_orbit(
     the 5th-order Tsitouras method — `fixed_steps` equal steps (a `lax.scan`: forward- and
     reverse-mode differentiable), or adaptive steps to `ode_rtol`/`ode_atol` (forward mode
     only) — by Newton's method from `y_guess`. The monodromy matrix $J = \partial P/\partial
-    y_0$ is formed by forward-mode differentiation through the period (all columns at once);
+    y_0$ is formed by forward-mode differentiation through the period (all columns at once;
+    or by `tangent_map`, below);
     `method="newton"` forms it at every iteration, `"chord"` keeps it, with Broyden's
     rank-one update $J \leftarrow J + r\,\delta y^T/|\delta y|^2$ after each step, while the
     residual falls by at least the factor `contraction` per iteration (a nearly linear
