@@ -328,7 +328,7 @@ def inverse(A: Float[Array, "k k"]) -> Float[Array, "k k"]:
     kernels runs on its thread pool: measured on the 2-core machine with other processes
     running, 24–44 ms for a 43 × 43 or 86 × 86 inverse instead of 0.05–0.25 ms (0.11 ms with
     `OPENBLAS_NUM_THREADS=1`), while this form took 0.1–0.6 ms either way. `jnp.linalg.inv`
-    was most of the reduced system's set-up (benchmarks/README.md#steady-state-and-speed-sweeps).
+    was most of the reduced system's set-up (benchmarks/README.md, steady state and speed sweeps).
     """
     lu_piv = jax.scipy.linalg.lu_factor(A)
     eye = jnp.eye(A.shape[0], dtype=A.dtype)
