@@ -25,8 +25,9 @@ interleaved, in the same process).
 `sweep`: `jg.speed_sweep` over `--speeds` speeds from 500 to 10 000 r/min (sweep up), timed
 warm (a first sweep over every tenth speed compiles the variants it needs: the fixed step
 count doubles at low speed; anything still compiled in the timed sweep counts in it), with
-the monodromy matrix carried from speed to speed (the default); `--compare` also times the
-sweep that forms one at every speed and reports how far the two agree.
+a monodromy matrix formed at every speed (the default); `--compare` also times the sweep
+that carries it from speed to speed (`reuse_monodromy=True`) and reports how far the two
+agree.
 
 The `single` output also holds the warm times of the parts of one steady state (`parts_s`:
 set-up, one period, the monodromy matrix, the Rayleigh–Ritz check).
@@ -243,7 +244,7 @@ def sweep(args):
            "speeds": args.speeds, "method": args.method, "predictor": args.predictor,
            "n_dof": model.n_dof, "n_modes": model.n_modes, "first_call_s": t_compile,
            "cpus": os.cpu_count(), "load_start": load0}
-    runs = [("reuse", True)] + ([("fresh", False)] if args.compare else [])
+    runs = [("fresh", False)] + ([("reuse", True)] if args.compare else [])
     ref = None
     for name, reuse in runs:
         t0 = time.perf_counter()
@@ -256,9 +257,9 @@ def sweep(args):
                      "unstable": int((~sw.stable).sum()), "load": os.getloadavg()[0]}
         if ref is None:
             ref = sw
-        else:  # the two sweeps agree (the reused matrix changes the iterations only)
+        else:  # the two sweeps agree (the carried matrix changes the iterations only)
             ok = ref.converged & sw.converged
-            out[name]["max_rel_diff_dte_std_vs_reuse"] = float(np.max(
+            out[name]["max_rel_diff_dte_std_vs_fresh"] = float(np.max(
                 np.abs(sw.metrics["dte_std"][ok] - ref.metrics["dte_std"][ok])
                 / np.abs(ref.metrics["dte_std"][ok])))
             out[name]["max_abs_diff_max_multiplier"] = float(np.max(

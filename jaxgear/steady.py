@@ -33,8 +33,9 @@ on its dominant subspace by a Rayleigh–Ritz step at the solution, or formed an
 ...)` (the mesh frequency, the input torque, the gyroscopic terms and the shaft orders follow
 it, nothing is rebuilt; only the fixed step count's doubling at low speed recompiles) and
 start each Newton solve from a secant predictor through the two previous solutions
-(continuation), with the previous speeds' monodromy matrix extrapolated the same way as the
-chord matrix (formed anew only where it does not contract). When Newton fails, or lands on an unstable orbit
+(continuation), with a monodromy matrix formed at the predictor (or, `reuse_monodromy=True`,
+the previous speeds' matrix extrapolated the same way, formed anew only where it does not
+contract). When Newton fails, or lands on an unstable orbit
 (past a fold of the branch), the state is integrated over `settle_periods` periods from the
 previous solution and Newton is restarted from there: the sweep follows the physical jump,
 so sweeping up and down shows the hysteresis of a softening (contact-loss) resonance.
@@ -1164,7 +1165,7 @@ def speed_sweep(
     method: Literal["newton", "chord"] = "chord",
     steps_per_mesh_period: int | None = 64,
     predictor: Literal["secant", "previous"] = "secant",
-    reuse_monodromy: bool = True,
+    reuse_monodromy: bool = False,
     contraction: float = 0.5,
     monodromy: Literal["modal", "jacfwd"] = "modal",
     progress: Callable[[int, float], None] | None = None,
@@ -1184,7 +1185,9 @@ def speed_sweep(
       monodromy matrix (updated on its dominant subspace by the Rayleigh–Ritz check of
       :func:`periodic_orbit`) instead of forming one: a speed then costs no monodromy
       matrix unless the residual stops contracting by `contraction` per iteration or the
-      check fails (docs/steady-state.md#speed-sweeps).
+      check fails (docs/steady-state.md#speed-sweeps). Default off: with the modal
+      monodromy matrix (≈ 8 period integrations) a fresh matrix at every speed was faster
+      (95.6 s against 122.3 s for 200 speeds in one run, benchmarks/README.md).
     - `settle_periods`: excitation periods integrated (adaptive steps to `ode_rtol`) from
       the previous solution when Newton fails or lands on an unstable orbit (then Newton is
       retried from there).

@@ -195,7 +195,7 @@ def test_periodic_load_steady_state_has_the_engine_order_line(agb_periodic):
 def test_speed_sweep_records_failures_and_continues(agb_periodic):
     m, _ = agb_periodic
     rpm = [1400.0, 1500.0, 1600.0]
-    sw = jg.speed_sweep(m, rpm, jg.LevelFlight(), direction="down")
+    sw = jg.speed_sweep(m, rpm, jg.LevelFlight(), direction="down", reuse_monodromy=True)
     assert list(sw.rpm) == [1600.0, 1500.0, 1400.0]
     assert sw.converged.all() and sw.stable.all() and not sw.failures
     ss = jg.steady_state(eqx.tree_at(lambda x: x.speed, m, jnp.asarray(1500.0 * RPM)))
