@@ -312,8 +312,11 @@ def test_modal_monodromy_equals_forward_mode(agb_periodic):
     assert float(ad.metrics["dte_rms"]) == pytest.approx(float(ss.metrics["dte_rms"]), rel=1e-6)
     np.testing.assert_allclose(np.abs(ad.orbit.multipliers[:6]), np.abs(ss.orbit.multipliers[:6]),
                                atol=1e-6)
-    with pytest.raises(ValueError, match="monodromy='exact'"):
-        jg.steady_state(m, jg.LevelFlight(), monodromy="exact")
+    from jaxgear.steady import _check_monodromy  # (what steady_state checks; the test
+    # suite's annotation hook would refuse the Literal first)
+
+    with pytest.raises(ValueError, match="steady_state: monodromy='exact'"):
+        _check_monodromy("exact", "steady_state")
 
 
 @pytest.mark.slow
