@@ -15,19 +15,26 @@ shaft). Minimise the total material mass of the two shafts subject to
   (`BearingLife`). The default case keeps linear bearings: its study is the one the slow
   test re-runs (a rolling-bearing study compiles the contact model into every gradient).
 
-The optimiser (`jaxgear.optimize`, L-BFGS) works on the JAX rebuild of the shafts (the casing
-superelement kept). The optimum is then re-simulated from scratch twice: a fresh NumPy build
-with the nominal casing superelement (the model the optimiser used: must match its reported
-values to round-off) and a fully fresh `jaxgear.build` of the optimised case (the casing
-re-meshed with the bores at the moved bearing positions).
+The optimiser is `jaxgear.optimize`'s L-BFGS loop (`run_optimizer`: the same compiled step,
+acceptance and halving of rejected steps) on the JAX rebuild of the shafts (the casing
+superelement kept), with one compiled step program for the whole run, the iterate and the
+L-BFGS state saved after every accepted step, and `--resume DIR` to continue from them (a
+resumed run takes the steps an uninterrupted one would). The optimum is then re-simulated
+from scratch twice: a fresh NumPy build with the nominal casing superelement (the model the
+optimiser used: must match its reported values to round-off) and a fully fresh
+`jaxgear.build` of the optimised case (the casing re-meshed with the bores at the moved
+bearing positions).
 
 Run: `python experiments/shaft_design.py [--steps 8] [--case agb_linear|agb_rolling|agb]
-[--out experiments/out/shaft_design] [--time-budget SECONDS --chunk 2]` (the life constraint is
-added when every bearing of the case is a rolling bearing). With a time budget the
-optimisation runs in chunks of `--chunk` L-BFGS steps (each a fresh `jaxgear.optimize` from the
-last iterate: the L-BFGS memory restarts; the first chunk is one step) and no chunk is begun
-that would end after the budget. Writes `optimum.json` (the optimiser's result, first),
-`summary.json`, `history.csv` and `shaft_design.png` (profiles and objective history).
+[--out experiments/out/shaft_design] [--time-budget SECONDS] [--resume DIR]` (the life
+constraint is added when every bearing of the case is a rolling bearing). `--steps` counts
+the steps of the whole optimisation (those of the run resumed from included: `--resume DIR
+--steps N` with N the steps already done only re-simulates the saved iterate). With a time
+budget no step is begun that would end after it (the re-simulations come after). Writes
+`state.npz` / `state.json` (after every accepted step), `optimum.json` (the optimiser's
+result, before the re-simulations), `summary.json` (with `profile`: the time of the build,
+the compilations and every step), `history.csv` (J, |∇J|, parameters and every constraint at
+each accepted iterate) and `shaft_design.png` (profiles and objective history).
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import os
 import pathlib
 import time
 
@@ -46,10 +54,20 @@ jax.config.update("jax_enable_x64", True)
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 import jaxgear as jg
 from jaxgear import geometry as geo
-from jaxgear.design import _baseline_summary, _bending_frequencies
+from jaxgear.design import (
+    MAX_HALVINGS,
+    _baseline_summary,
+    _bending_frequencies,
+    _fmt,
+    _pvec,
+    _step,
+    _value_and_grad,
+    _why,
+)
 
 NAMES = ("driving.segment2.d_outer", "driving.segment2.d_inner",
          "driven.segment1.d_outer", "driven.segment1.d_inner", "bearing2.z", "bearing3.z")
@@ -84,13 +102,14 @@ def _profile(shaft):
     return np.asarray(z), np.asarray(ro), np.asarray(ri)
 
 
-def _figure(base_case, opt_case, history, path):
+def _figure(base_case, opt_case, history, path, terms=(), labels=()):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    n = 4 if terms else 3
+    fig, axes = plt.subplots(1, n, figsize=(4.4 * n, 3.6))
     for ax, which in zip(axes[:2], ("driving_shaft", "driven_shaft")):
         for case, style, label in ((base_case, "k-", "baseline"), (opt_case, "r--", "optimum")):
             shaft = getattr(case, which)
@@ -112,6 +131,15 @@ def _figure(base_case, opt_case, history, path):
     axes[2].set_xlabel("accepted iterate")
     axes[2].set_ylabel("J (mass ratio + penalty)")
     axes[2].set_title("objective history")
+    if terms:
+        for c in labels:
+            axes[3].plot(np.arange(len(terms)), [t[c] for t in terms], "o-", ms=3, label=c)
+        axes[3].axhline(0.0, color="k", lw=0.8)
+        axes[3].set_ylim(-0.1, 0.02)
+        axes[3].set_xlabel("accepted iterate")
+        axes[3].set_ylabel("constraint g (<= 0 met)")
+        axes[3].set_title("constraints (near 0: active)")
+        axes[3].legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -150,80 +178,259 @@ def _min_life(summary) -> float:
     return float(min(np.min(np.asarray(summary[f"bearing{i}_L10h"])) for i in range(1, 5)))
 
 
-def _chunked_optimize(obj, steps: int, time_budget: float | None, chunk: int, verbose: bool,
-                      t_start: float):
-    """`jg.optimize` in chunks of `chunk` steps (each chunk restarts the L-BFGS memory; with a
-    budget the first chunk is a single step) until
-    `steps` steps are done or the next chunk would end more than `time_budget` seconds after
-    `t_start` (a `time.perf_counter()`; the chunk's time estimated from the last one's).
-    Returns `(z, params, J history, params history, stopped, log)`."""
-    z, hist, ph, log, stopped, done, last = None, [], [], [], "max_steps", 0, None
-    while done < steps:
-        # with a budget the first chunk is one step (it carries the compilation): the earliest
-        # estimate of a step's time
-        n = min(1 if (time_budget is not None and done == 0) else chunk, steps - done)
-        t0 = time.perf_counter()
-        res = jg.optimize(obj, z, steps=n, verbose=verbose)
-        last = time.perf_counter() - t0
-        h = np.asarray(res.history)
-        if not hist:
-            hist, ph = list(h), list(np.asarray(res.params_history))
-        else:  # a chunk starts at the previous chunk's last iterate
-            hist += list(h[1:])
-            ph += list(np.asarray(res.params_history)[1:])
-        log += [f"[chunk from step {done}] {line}" for line in res.log]
-        z, stopped = res.z, res.stopped
-        done += n
-        elapsed = time.perf_counter() - t_start
+def _best_feasible(terms: list, labels: list) -> dict | None:
+    """The accepted iterate of least objective whose every constraint is met (g <= 0), from the
+    recorded `terms` history: `{"iterate": k, **terms}`, or None if there is none."""
+    ok = [(t["mass_ratio"], k) for k, t in enumerate(terms) if all(t[c] <= 0.0 for c in labels)]
+    if not ok:
+        return None
+    k = min(ok)[1]
+    return {"iterate": k, **terms[k]}
+
+
+def lbfgs():
+    """The optimiser of `jaxgear.optimize` (its default: L-BFGS, memory 5, zoom line search of at
+    most 12 steps with the initial guess 1), made once so that every step of a run reuses one
+    compiled step program."""
+    return optax.lbfgs(
+        memory_size=5,
+        linesearch=optax.scale_by_zoom_linesearch(max_linesearch_steps=12, initial_guess_strategy="one"),
+    )
+
+
+STATE_NPZ, STATE_JSON = "state.npz", "state.json"
+
+
+def save_state(d: pathlib.Path, z, state, hist, gn, ph, log, meta: dict, stopped: str,
+               terms: list | None = None) -> None:
+    """Write the iterate `z`, the optimiser state (L-BFGS memory and line-search state) and the
+    history so far (`terms`: the constraint values at each iterate) to `d/state.npz` and
+    `d/state.json` (each replaced atomically)."""
+    d.mkdir(parents=True, exist_ok=True)
+    arrays = {"z": np.asarray(z), "history": np.asarray(hist), "grad_norm": np.asarray(gn),
+              "params_history": np.asarray(np.stack(ph))}
+    arrays.update({f"state{i}": np.asarray(leaf) for i, leaf in enumerate(jax.tree.leaves(state))})
+    tmp = d / (STATE_NPZ + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    tmp.replace(d / STATE_NPZ)
+    tmp = d / (STATE_JSON + ".tmp")
+    tmp.write_text(json.dumps({"steps_done": len(hist) - 1, "stopped": stopped, "log": list(log),
+                               "J_history": [float(v) for v in hist], "terms": terms or [],
+                               "meta": meta}, indent=2))
+    tmp.replace(d / STATE_JSON)
+
+
+def load_state(d: pathlib.Path, opt, meta: dict):
+    """`(z, state, hist, gn, ph, log, terms, stopped)` saved by :func:`save_state` in `d`; the run's settings
+    `meta` must equal the saved ones (ValueError naming the first that differs)."""
+    d = pathlib.Path(d)
+    if not (d / STATE_NPZ).exists() or not (d / STATE_JSON).exists():
+        raise ValueError(f"shaft_design: --resume {str(d)!r} holds no {STATE_NPZ} / {STATE_JSON}")
+    info = json.loads((d / STATE_JSON).read_text())
+    for k, v in meta.items():
+        if info["meta"].get(k) != v:
+            raise ValueError(f"shaft_design: --resume {str(d)!r}: {k} = {info['meta'].get(k)!r} in the "
+                             f"saved state, {v!r} in this run")
+    f = np.load(d / STATE_NPZ)
+    z = jnp.asarray(f["z"])
+    template = opt.init(z)
+    leaves = [jnp.asarray(f[f"state{i}"], dtype=t.dtype)
+              for i, t in enumerate(jax.tree.leaves(template))]
+    state = jax.tree.unflatten(jax.tree.structure(template), leaves)
+    return (z, state, list(f["history"]), list(f["grad_norm"]), list(f["params_history"]),
+            list(info["log"]), list(info.get("terms", [])), info["stopped"])
+
+
+def run_optimizer(obj, z0, J0: float, steps: int, *, out: pathlib.Path, meta: dict,
+                  resume: pathlib.Path | None = None, time_budget: float | None = None,
+                  t_start: float = 0.0, gtol: float = 1e-6, verbose: bool = True,
+                  terms=None):
+    """`jaxgear.optimize`'s loop (the same compiled L-BFGS step `jaxgear.design._step`, the
+    same acceptance, halving of rejected steps and log), with what a long study needs:
+
+    - one optimiser object and one compiled step program for the whole run (compiled ahead of
+      time, so that the compilation and the run of each step are timed apart);
+    - the iterate and the optimiser state saved to `out` after every accepted step
+      (:func:`save_state`), and `resume`: a directory with a saved state to continue from
+      (the L-BFGS memory included: a resumed run takes the steps an uninterrupted one takes);
+    - `time_budget` (s after `t_start`, a `time.perf_counter()`): no step begun that would end
+      after it (a step's time estimated as the last step's, its compilation excluded; the
+      first step of a run is always taken).
+
+    `steps` counts the steps of the whole optimisation, those of a resumed run included; `J0`
+    is J at `z0` (the value `jaxgear.optimize` computes first). `terms`: optional
+    `z -> {name: float}` (e.g. every constraint, forward) recorded at each accepted iterate.
+    Returns `(z, hist, grad_norm, params_history, stopped, log, profile, terms history)`.
+    """
+    opt = lbfgs()
+    design = obj.design
+    profile: list[str] = []
+
+    def say(line, to_log=True):
+        if to_log:
+            log.append(line)
+        else:
+            profile.append(line)
         if verbose:
-            print(f"chunk done: {done} steps, {elapsed:.0f} s so far, last chunk {last:.0f} s",
-                  flush=True)
-        if stopped != "max_steps":
+            print(line, flush=True)
+
+    if resume is not None:
+        z, state, hist, gn, ph, log, th, saved_stop = load_state(resume, opt, meta)
+        say(f"resumed from {resume}: {len(hist) - 1} steps done, J = {hist[-1]:.6g}", False)
+        if len(hist) > steps:
+            raise ValueError(f"shaft_design: --steps {steps} is fewer than the {len(hist) - 1} "
+                             f"steps saved in {str(resume)!r}")
+    else:
+        z, state, log = jnp.asarray(z0, dtype=float), opt.init(jnp.asarray(z0, dtype=float)), []
+        hist, gn, ph = [float(J0)], [float("nan")], [_pvec(design, z)]
+        th = [terms(z)] if terms is not None else []
+        say(f"step 0: J = {J0:.6g}  {_fmt(design, z)}")
+        save_state(out, z, state, hist, gn, ph, log, meta, "max_steps", th)
+    stopped, step_c, last = "max_steps", None, None
+    if resume is not None and len(hist) == steps + 1:  # nothing to add: the saved reason
+        stopped = saved_stop
+    for k in range(len(hist), steps + 1):
+        if gn[-1] < gtol:
+            stopped = "tolerance"
             break
-        # the next chunk's time: the last one's per step (the first chunk's, compilation
-        # included, taken as the whole next chunk's)
-        n_next = min(chunk, steps - done)
-        est = last if done == n else last / n * n_next
-        if time_budget is not None and done < steps and elapsed + est > time_budget:
-            stopped = f"time budget ({done} steps in {elapsed:.0f} s)"
+        elapsed = time.perf_counter() - t_start
+        if time_budget is not None and last is not None and elapsed + last > time_budget:
+            stopped = f"time budget ({len(hist) - 1} steps done, {elapsed:.0f} s)"
             break
-    return z, obj.design.to_params(z), np.asarray(hist), np.asarray(ph), stopped, log
+        if step_c is None:
+            t0 = time.perf_counter()
+            lowered = _step.lower(obj, opt, z, state)
+            t1 = time.perf_counter()
+            step_c = lowered.compile()
+            t2 = time.perf_counter()
+            say(f"[profile] L-BFGS step program (objective + gradient over the envelope, line "
+                f"search): trace {t1 - t0:.0f} s, compile {t2 - t1:.0f} s (load average "
+                f"{os.getloadavg()[0]:.1f})", False)
+        fresh = not np.isfinite(float(optax.tree_utils.tree_get(state, "value")))
+        t_step = t0 = time.perf_counter()
+        z_new, state_new = step_c(obj, opt, z, state)
+        J_new = optax.tree_utils.tree_get(state_new, "value")
+        g_new = optax.tree_utils.tree_get(state_new, "grad")
+        J_new = float(jax.block_until_ready(J_new))
+        last = time.perf_counter() - t0
+        n_eval = int(optax.tree_utils.tree_get(state_new, "num_linesearch_steps")) + int(fresh)
+        say(f"[profile] step {k}: {last:.0f} s, {n_eval} objective + gradient evaluations "
+            f"({last / max(n_eval, 1):.0f} s each; load average {os.getloadavg()[0]:.1f})", False)
+        if not np.isfinite(J_new):
+            J_new, g_new = _value_and_grad(obj, z_new)
+            J_new = float(J_new)
+        if not (np.isfinite(J_new) and J_new < hist[-1]):
+            reason = _why(obj, z_new) if not np.isfinite(J_new) else "J did not decrease"
+            say(f"step {k}: rejected ({reason})")
+            if np.isfinite(J_new) or not np.all(np.isfinite(np.asarray(z_new))):
+                stopped = "no decrease" if np.isfinite(J_new) else "rejected"
+                break
+            d = z_new - z
+            for h in range(1, MAX_HALVINGS + 1):
+                z_try = z + 0.5**h * d
+                J_try, g_try = _value_and_grad(obj, z_try)
+                if np.isfinite(float(J_try)) and float(J_try) < hist[-1]:
+                    say(f"step {k}: step shortened to 1/{2**h} of the line-search step")
+                    z_new, J_new, g_new = z_try, float(J_try), g_try
+                    state_new = opt.init(z_new)
+                    break
+                say(f"step {k}: 1/{2**h} of the step rejected ({_why(obj, z_try)})")
+            else:
+                stopped = "rejected"
+                break
+        z, state = z_new, state_new
+        hist.append(J_new)
+        gn.append(float(jnp.linalg.norm(g_new)))
+        ph.append(_pvec(design, z))
+        say(f"step {k}: J = {J_new:.6g}  |grad| = {gn[-1]:.3g}  {_fmt(design, z)}")
+        if terms is not None:
+            t0 = time.perf_counter()
+            th.append(terms(z))
+            say(f"[profile] step {k}: constraints at the iterate (forward) {time.perf_counter() - t0:.0f} s: "
+                + json.dumps(th[-1]), False)
+        save_state(out, z, state, hist, gn, ph, log, meta, stopped, th)
+        last = time.perf_counter() - t_step  # the next step's estimate: this one's whole time
+    save_state(out, z, state, hist, gn, ph, log, meta, stopped, th)
+    return (z, np.asarray(hist), np.asarray(gn), np.asarray(np.stack(ph)), stopped, log, profile,
+            th)
 
 
 def main(*, steps: int = 8, duration: float = 0.01, transient: float = 0.004,
          casing_mesh_size: float = 0.04, out: str | pathlib.Path = "experiments/out/shaft_design",
          stepsize_controller=None, verbose: bool = True, case_name: str = "agb_linear",
-         time_budget: float | None = None, chunk: int | None = None) -> dict:
-    """The study (module docstring). `time_budget` (s from the start of the run): stop the
-    optimisation early when the next chunk of `chunk` L-BFGS steps would end after it (None:
-    no limit; `chunk=None`: one `jg.optimize` run of `steps` steps)."""
+         time_budget: float | None = None, resume: str | pathlib.Path | None = None) -> dict:
+    """The study (module docstring). `steps`: L-BFGS steps of the whole optimisation (a resumed
+    run's earlier steps included). `time_budget` (s from the start of the run): no step begun
+    that would end after it (None: no limit). `resume`: a directory holding the state a
+    previous run saved (`state.npz`, `state.json`; the same case and settings), continued
+    from its last accepted iterate with its L-BFGS memory."""
     if case_name not in CASES:
         raise ValueError(f"shaft_design: case {case_name!r} must be one of {', '.join(CASES)}")
     t_run = time.perf_counter()
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    profile = [f"load average at the start {os.getloadavg()[0]:.1f}"]
+
+    def note(line):
+        profile.append(line)
+        if verbose:
+            print(f"[profile] {line}", flush=True)
+
     case = jg.cases.get(case_name)
     case = dataclasses.replace(case, casing=dataclasses.replace(case.casing, mesh_size=casing_mesh_size))
     model = jg.build(case)
     rolling = _has_rolling(model)
+    note(f"build: {time.perf_counter() - t_run:.0f} s")
     settings = {"duration": duration, "transient": transient}
     if stepsize_controller is not None:
         settings["stepsize_controller"] = stepsize_controller
     design = jg.BoundedDesign(NAMES, LOWER, UPPER)
     cons = constraints(rolling)
+    meta = {"case": case_name, "duration": duration, "transient": transient,
+            "casing_mesh_size": casing_mesh_size, "names": list(NAMES), "lower": list(LOWER),
+            "upper": list(UPPER), "constraints": [c.label for c in cons],
+            "stepsize_controller": repr(stepsize_controller)}
     with jax.numpy_rank_promotion("allow"), jax.numpy_dtype_promotion("standard"):
+        tt = time.perf_counter()
         obj = jg.ShaftDesignObjective(model, design, ENVELOPE, constraints=cons,
                                       penalty=100.0, **settings)
+        note(f"objective set-up (the baseline envelope's forward program compiled and run): "
+             f"{time.perf_counter() - tt:.0f} s")
+        # the forward envelope again (the same compiled program): its run time alone, and the
+        # adaptive solver's steps at each maneuver (vmapped: every maneuver runs as many
+        # steps as the longest)
+        tt = time.perf_counter()
+        nsteps = np.asarray(jax.block_until_ready(_baseline_summary(model, obj.accel_g, settings)[1]))
+        fwd_run = time.perf_counter() - tt
+        grad_set = dict(obj.settings)
+        note(f"forward envelope run (3 maneuvers vmapped): {fwd_run:.1f} s; solver steps "
+             + ", ".join(f"{a:+g} g: {int(n)}" for a, n in zip(ENVELOPE, nsteps))
+             + f"; gradient programs: max_steps = checkpoints = {grad_set.get('max_steps')}")
         z0 = design.from_params(dict(zip(design.names, obj.baseline)))
-        e0 = _evaluate(obj, z0)
+        tt = time.perf_counter()
+        evaluate = _evaluate.lower(obj, z0).compile()
+        note(f"evaluation program (every constraint, forward): compile {time.perf_counter() - tt:.0f} s")
+        tt = time.perf_counter()
+        e0 = jax.block_until_ready(evaluate(obj, z0))
+        note(f"evaluation program run: {time.perf_counter() - tt:.1f} s")
         t0 = {c.label: float(e0[c.label]) for c in cons}
         if verbose:
             print("baseline:", json.dumps(t0), flush=True)
+
+        def terms(z):
+            e = e0 if np.array_equal(np.asarray(z), np.asarray(z0)) else evaluate(obj, z)
+            return {"J": float(e["J"]), "mass_ratio": float(e["objective"]),
+                    **{c.label: float(e[c.label]) for c in cons}}
+
         t_opt = time.perf_counter()
-        z, params, history, params_history, stopped, log = _chunked_optimize(
-            obj, steps, time_budget, chunk or steps, verbose, t_run)
+        z, history, grad_norm, params_history, stopped, log, prof, g_hist = run_optimizer(
+            obj, z0, float(e0["J"]), steps, out=out, meta=meta,
+            resume=None if resume is None else pathlib.Path(resume), time_budget=time_budget,
+            t_start=t_run, verbose=verbose, terms=terms)
+        profile += prof
         t_opt = time.perf_counter() - t_opt
-        e1 = _evaluate(obj, z)
+        params = design.to_params(z)
+        e1 = evaluate(obj, z)
         t1 = {c.label: float(e1[c.label]) for c in cons}
         reported = e1["summary"]
         reported_dte = np.asarray(reported["dte_rms"])
@@ -233,7 +440,9 @@ def main(*, steps: int = 8, duration: float = 0.01, transient: float = 0.004,
         (out / "optimum.json").write_text(json.dumps(
             {"parameters_optimum": opt, "J_history": [float(v) for v in history],
              "stopped": stopped, "log": list(log), "g_baseline": t0, "g_optimum": t1,
-             "dte_rms_reported": reported_dte.tolist(), "optimisation_wall_s": t_opt}, indent=2))
+             "J_reported": float(e1["J"]), "dte_rms_reported": reported_dte.tolist(),
+             "optimisation_wall_s": t_opt, "profile": profile}, indent=2))
+        tt = time.perf_counter()
         # re-simulation 1: a fresh NumPy build of the optimum with the nominal casing
         # superelement (the optimiser's model), simulated over the envelope by plain simulate
         # (the baseline's compiled program: the nominal case's static fields swapped in)
@@ -246,6 +455,7 @@ def main(*, steps: int = 8, duration: float = 0.01, transient: float = 0.004,
         opt_case = geo.rebuild_case(model, keys)
         full = jg.build(opt_case)
         fullsum = _baseline_summary(full, obj.accel_g, settings)[0]
+        note(f"re-simulations (fresh NumPy build, full rebuild): {time.perf_counter() - tt:.0f} s")
         dte_full = np.asarray(fullsum["dte_rms"])
         dte_base = np.asarray(obj.baseline_summary["dte_rms"])
     masses0 = np.asarray(obj.baseline_masses)
@@ -282,9 +492,14 @@ def main(*, steps: int = 8, duration: float = 0.01, transient: float = 0.004,
         "mass_optimum_kg": masses1.tolist(),
         "mass_ratio": float(masses1.sum() / masses0.sum()),
         "J_history": [float(v) for v in history],
+        "grad_norm_history": [float(v) for v in grad_norm],
+        "steps_done": len(history) - 1,
+        "J_reported": float(e1["J"]),
         "stopped": stopped,
         "log": list(log),
         "constraints": active,
+        "terms_history": g_hist,
+        "best_feasible_iterate": _best_feasible(g_hist, [c.label for c in cons]),
         "dte_rms_baseline": dte_base.tolist(),
         "dte_rms_reported": reported_dte.tolist(),
         "dte_rms_fresh_build_nominal_casing": dte_fresh.tolist(),
@@ -298,16 +513,21 @@ def main(*, steps: int = 8, duration: float = 0.01, transient: float = 0.004,
         "f_mesh_hz": float(model.f_mesh),
         "envelope_g": list(ENVELOPE),
         "settings": {"duration": duration, "transient": transient, "casing_mesh_size": casing_mesh_size,
-                     "steps": steps, "chunk": chunk, "time_budget_s": time_budget},
+                     "steps": steps, "time_budget_s": time_budget,
+                     "resumed_from": None if resume is None else str(resume)},
         "wall_s": {"optimisation": t_opt, "total": time.perf_counter() - t_run},
+        "profile": profile,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     with open(out / "history.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["iterate", "J", *design.names])
-        for k, (J, p) in enumerate(zip(history, params_history)):
-            w.writerow([k, f"{J:.8g}", *(f"{v:.8g}" for v in p)])
-    _figure(case, opt_case, history, out / "shaft_design.png")
+        labels = [c.label for c in cons]
+        w.writerow(["iterate", "J", "grad_norm", *design.names, "mass_ratio", *labels])
+        for k, (J, gnk, p) in enumerate(zip(history, grad_norm, params_history)):
+            tk = g_hist[k] if k < len(g_hist) else {}
+            w.writerow([k, f"{J:.10g}", f"{gnk:.4g}", *(f"{v:.8g}" for v in p),
+                        *(f"{tk[c]:.6g}" if c in tk else "" for c in ["mass_ratio", *labels])])
+    _figure(case, opt_case, history, out / "shaft_design.png", g_hist, [c.label for c in cons])
 
     return summary
 
@@ -398,10 +618,12 @@ if __name__ == "__main__":
                     help="agb_linear: linear bearings; agb_rolling: catalogue rolling bearings "
                          "and the bearing-life constraint (agb: whichever bearings it has)")
     ap.add_argument("--time-budget", type=float, default=None,
-                    help="seconds from the start: no optimisation chunk is begun that would "
-                         "end after it (the re-simulations come after)")
-    ap.add_argument("--chunk", type=int, default=None,
-                    help="L-BFGS steps per optimize call with --time-budget (memory restarts)")
+                    help="seconds from the start: no L-BFGS step is begun that would end "
+                         "after it (the re-simulations come after)")
+    ap.add_argument("--resume", default=None, metavar="DIR",
+                    help="continue from the state a previous run saved in DIR (state.npz, "
+                         "state.json: written after every accepted step); --steps counts the "
+                         "steps of the whole optimisation")
     ap.add_argument("--basis-errors", action="store_true",
                     help="measure the gradient error of the reduced-basis treatments instead")
     a = ap.parse_args()
@@ -411,7 +633,7 @@ if __name__ == "__main__":
     jg.io.enable_compilation_cache()  # the same cache as the jaxgear command
     s = main(steps=a.steps, duration=a.duration, transient=a.transient,
              casing_mesh_size=a.casing_mesh_size, out=a.out, case_name=a.case,
-             time_budget=a.time_budget, chunk=a.chunk)
+             time_budget=a.time_budget, resume=a.resume)
     print(json.dumps({k: s[k] for k in ("mass_ratio", "stopped", "constraints",
                                         "resimulation_rel_error", "full_rebuild_rel_difference")},
                      indent=2))

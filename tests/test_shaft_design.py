@@ -208,3 +208,46 @@ def test_design_study_decreases_and_resimulates(tmp_path):
     assert s["resimulation_rel_error"] < 1e-6
     assert (tmp_path / "shaft_design.png").stat().st_size > 0
     assert json.loads((tmp_path / "summary.json").read_text())["stopped"] == s["stopped"]
+
+
+def _study_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_exp_shaft_design",
+                                                  ROOT / "experiments" / "shaft_design.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+class _Bowl(eqx.Module):
+    """A smooth test objective in a bounded design (Rosenbrock's valley in log parameters)."""
+
+    design: jg.BoundedDesign
+    baseline: jax.Array
+
+    def __call__(self, z):
+        p = jnp.log(jnp.stack(list(self.design.to_params(z).values())))
+        return (1 - p[0]) ** 2 + 10.0 * (p[1] - p[0] ** 2) ** 2
+
+
+def test_study_optimizer_is_jg_optimize_and_resumes_exactly(tmp_path):
+    """The study's resumable loop takes jg.optimize's steps (the same L-BFGS and line search),
+    and a run stopped after 2 steps and resumed from its saved state takes the steps of an
+    uninterrupted one (the L-BFGS memory is saved with the iterate)."""
+    mod = _study_module()
+    obj = _Bowl(jg.BoundedDesign(["a", "b"], [0.1, 0.1], [10.0, 10.0]), jnp.asarray([0.5, 2.0]))
+    z0 = obj.design.from_params({"a": 0.5, "b": 2.0})
+    ref = jg.optimize(obj, z0, steps=5)
+    J0 = float(obj(z0))
+    mod.run_optimizer(obj, z0, J0, 2, out=tmp_path, meta={"x": 1}, verbose=False)
+    saved = json.loads((tmp_path / "state.json").read_text())
+    assert saved["steps_done"] == 2 and saved["log"] == list(ref.log[:3])
+    z, hist, *_, log, _, _ = mod.run_optimizer(obj, z0, J0, 5, out=tmp_path, meta={"x": 1},
+                                                resume=tmp_path, verbose=False)
+    np.testing.assert_allclose(hist, np.asarray(ref.history), rtol=1e-13)
+    np.testing.assert_allclose(z, np.asarray(ref.z), rtol=1e-12)
+    assert list(log) == list(ref.log) and len(ref.history) == 6
+    with pytest.raises(ValueError, match="x = 1 in the saved state, 2 in this run"):
+        mod.run_optimizer(obj, z0, J0, 5, out=tmp_path / "c", meta={"x": 2},
+                          resume=tmp_path, verbose=False)
