@@ -456,6 +456,22 @@ def main(*, steps: int = 8, duration: float = 0.01, transient: float = 0.004,
         full = jg.build(opt_case)
         fullsum = _baseline_summary(full, obj.accel_g, settings)[0]
         note(f"re-simulations (fresh NumPy build, full rebuild): {time.perf_counter() - tt:.0f} s")
+        # the best strictly feasible iterate, when it is not the last: a fresh NumPy build too
+        best = _best_feasible(g_hist, [c.label for c in cons])
+        best_fresh = None
+        if best is not None and best["iterate"] != len(history) - 1:
+            pb = dict(zip(design.names, map(float, params_history[best["iterate"]])))
+            kb = {geo.geometry_keys(model, n): v for n, v in pb.items()}
+            fb_own = geo.fresh_build(model, kb, keep_casing=True)
+            fbs = _baseline_summary(dataclasses.replace(fb_own, case=model.case), obj.accel_g,
+                                    settings)[0]
+            ref = float(np.max(np.asarray(obj.baseline_summary["dte_rms"])))
+            best_fresh = {"parameters": pb, "mass_kg": np.asarray(geo.masses(model, kb)).tolist(),
+                          "g_dte_rms_fresh_build": float(np.max(np.asarray(fbs["dte_rms"])) / ref - 1),
+                          "f_bending_fresh_build_hz": [float(_bending_frequencies(fb_own, s)[0])
+                                                       for s in (0, 1)]}
+            if rolling:
+                best_fresh["min_L10h_fresh_build"] = _min_life(fbs)
         dte_full = np.asarray(fullsum["dte_rms"])
         dte_base = np.asarray(obj.baseline_summary["dte_rms"])
     masses0 = np.asarray(obj.baseline_masses)
@@ -499,7 +515,8 @@ def main(*, steps: int = 8, duration: float = 0.01, transient: float = 0.004,
         "log": list(log),
         "constraints": active,
         "terms_history": g_hist,
-        "best_feasible_iterate": _best_feasible(g_hist, [c.label for c in cons]),
+        "best_feasible_iterate": best,
+        "best_feasible_fresh_build": best_fresh,
         "dte_rms_baseline": dte_base.tolist(),
         "dte_rms_reported": reported_dte.tolist(),
         "dte_rms_fresh_build_nominal_casing": dte_fresh.tolist(),
