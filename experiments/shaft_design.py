@@ -47,6 +47,14 @@ import os
 import pathlib
 import time
 
+if __name__ == "__main__":
+    # as the jaxgear command: JAX does not write programs holding host callbacks (which
+    # `eqx.error_if` uses to raise) to its persistent compilation cache, and this study's
+    # programs hold such checks, so with raising checks every run recompiles them (17 min
+    # under load). With `nan` a failed check gives NaN, i.e. a non-finite J: the step is
+    # rejected and halved like any invalid design. Read by equinox at import: set first.
+    os.environ.setdefault("EQX_ON_ERROR", "nan")
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -71,8 +79,14 @@ from jaxgear.design import (
 
 NAMES = ("driving.segment2.d_outer", "driving.segment2.d_inner",
          "driven.segment1.d_outer", "driven.segment1.d_inner", "bearing2.z", "bearing3.z")
-LOWER = (0.030, 0.008, 0.040, 0.012, 0.190, 0.008)
-UPPER = (0.050, 0.029, 0.060, 0.039, 0.225, 0.040)
+# a bearing stays in its casing end wall (12 mm thick, the nominal bore centred in it): bearing 2
+# (driving shaft, starting 60 mm before the casing) within the rear wall, z = 208 ... 220 mm,
+# bearing 3 (driven shaft, starting 10 mm before it) within the front wall, z = 10 ... 22 mm.
+# Outside the wall the case cannot be built (no bore to mesh), and the JAX rebuild, which
+# keeps the casing superelement with each journal coupled to its nominal bore node, would
+# move the bearing without moving its support.
+LOWER = (0.030, 0.008, 0.040, 0.012, 0.208, 0.010)
+UPPER = (0.050, 0.029, 0.060, 0.039, 0.220, 0.022)
 ENVELOPE = (-50.0, 0.0, 50.0)
 # case-hardened AISI 9310, core ultimate strength ~ 1200 MPa; corrected endurance limit of the
 # shaft (surface, size, reliability, shoulder stress concentration) assumed 650 MPa; safety 1.5
