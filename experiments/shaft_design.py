@@ -291,7 +291,7 @@ def run_optimizer(obj, z0, J0: float, steps: int, *, out: pathlib.Path, meta: di
     if resume is not None:
         z, state, hist, gn, ph, log, th, saved_stop = load_state(resume, opt, meta)
         say(f"resumed from {resume}: {len(hist) - 1} steps done, J = {hist[-1]:.6g}", False)
-        if len(hist) > steps:
+        if len(hist) - 1 > steps:
             raise ValueError(f"shaft_design: --steps {steps} is fewer than the {len(hist) - 1} "
                              f"steps saved in {str(resume)!r}")
     else:

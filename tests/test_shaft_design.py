@@ -248,6 +248,10 @@ def test_study_optimizer_is_jg_optimize_and_resumes_exactly(tmp_path):
     np.testing.assert_allclose(hist, np.asarray(ref.history), rtol=1e-13)
     np.testing.assert_allclose(z, np.asarray(ref.z), rtol=1e-12)
     assert list(log) == list(ref.log) and len(ref.history) == 6
+    # resumed with nothing left to do: the saved optimum as it is
+    again = mod.run_optimizer(obj, z0, J0, 5, out=tmp_path, meta={"x": 1}, resume=tmp_path,
+                              verbose=False)
+    np.testing.assert_array_equal(again[1], hist)
     with pytest.raises(ValueError, match="x = 1 in the saved state, 2 in this run"):
         mod.run_optimizer(obj, z0, J0, 5, out=tmp_path / "c", meta={"x": 2},
                           resume=tmp_path, verbose=False)
