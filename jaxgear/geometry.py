@@ -415,7 +415,41 @@ def problems(model, values: dict) -> list[str]:
     """Why the geometry `values` ({GeometryKey: concrete scalar}) is impossible (empty if valid)."""
     lay = model_layouts(model)
     geo = shaft_geometries(model, values)
-    return [p for s in range(len(lay)) for p in geometry_problems(lay[s], geo[s])]
+    out = [p for s in range(len(lay)) for p in geometry_problems(lay[s], geo[s])]
+    walls = _end_walls(model)
+    if walls is not None:
+        ((a0, a1), (b0, b1)), tol = walls
+        for name, z in _bore_z(model, lay, geo):
+            z = float(z)
+            if not (a0 - tol <= z <= a1 + tol or b0 - tol <= z <= b1 + tol):
+                out.append(f"bearing {name!r}: its bore at z = {z:.6g} m (body frame) leaves the "
+                           f"casing's end walls ([{a0:.6g}, {a1:.6g}] or [{b0:.6g}, {b1:.6g}] m): "
+                           "a bearing cannot move out of the wall that carries it")
+    return out
+
+
+def _end_walls(model):
+    """`(intervals, tol)`: the body-frame z intervals of a box casing's two end walls (which
+    carry the bores) and the rounding tolerance of the mesher's bore check, or None for any other casing (whose bores do not follow
+    the bearings)."""
+    from .case import BoxCasing
+
+    c = getattr(model.case, "casing", None)
+    if not isinstance(c, BoxCasing):
+        return None
+    lo, hi, e = c.center[2] - 0.5 * c.size[2], c.center[2] + 0.5 * c.size[2], c.end_wall
+    return ((lo, lo + e), (hi - e, hi)), 1e-12 * max(c.size)
+
+
+def _bore_z(model, lay, geo):
+    """(bearing name, body-frame z of its journal node) for every bearing of the case."""
+    names = [x.name for x in lay]
+    out = []
+    for b in model.case.bearings:
+        s = names.index(b.shaft)
+        k = next(g for g, members in enumerate(lay[s].groups) if b.shaft_node in members)
+        out.append((b.name, lay[s].origin[2] + geo[s].z[k]))
+    return out
 
 
 def valid(model, values: dict):
@@ -425,6 +459,11 @@ def valid(model, values: dict):
     ok = geometry_valid(lay[0], geo[0])
     for s in range(1, len(lay)):
         ok = ok & geometry_valid(lay[s], geo[s])
+    walls = _end_walls(model)
+    if walls is not None:
+        ((a0, a1), (b0, b1)), tol = walls
+        for _, z in _bore_z(model, lay, geo):
+            ok = ok & (((z >= a0 - tol) & (z <= a1 + tol)) | ((z >= b0 - tol) & (z <= b1 + tol)))
     return ok
 
 

@@ -190,6 +190,10 @@ def test_same_position_twice(model):
         ({"driving.segment2.length": 0.15}, r"the shaft end is not beyond driving.bearing2.z = 0.214"),
         ({"bearing3.z": 0.06}, r"driven.feature3.z = 0.053 m is not beyond driven.bearing3.z"),
         ({"driven.segment2.d_outer": -0.01}, r"driven.segment2.d_outer = -0.01 m must be positive"),
+        # 0.2 m from the driving shaft's start (-0.06 m) is 0.14 m: between the casing's end
+        # walls (0-0.012 m and 0.148-0.16 m), so the bore would leave its wall
+        ({"bearing2.z": 0.2}, (r"bearing 'bearing2': its bore at z = 0.14 m .* leaves the casing's "
+                               r"end walls \(\[0, 0.012\] or \[0.148, 0.16\] m\)")),
     ],
 )
 def test_impossible_geometry(model, values, match):
@@ -202,3 +206,13 @@ def test_geometry_valid_traced(model, layouts):
     f = jax.jit(lambda d: sj.geometry_valid(lay, dataclasses.replace(
         lay.nominal_geometry(), d_inner=jnp.asarray([d, 0.025]))))
     assert bool(f(0.03)) and not bool(f(0.05))
+
+
+def test_bearing_outside_its_end_wall_is_invalid(model):
+    """`geometry.valid` (traceable) refuses a bearing moved out of the casing wall that carries
+    it, as `problems` does, and accepts a move within the wall."""
+    key = geo.geometry_keys(model, "bearing2.z")
+    f = jax.jit(lambda z: geo.valid(model, {key: z}))
+    assert bool(f(0.212)) and not bool(f(0.2))
+    assert geo.problems(model, {key: 0.212}) == []
+    assert len(geo.problems(model, {key: 0.2})) == 1
