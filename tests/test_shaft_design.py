@@ -232,6 +232,8 @@ class _Bowl(eqx.Module):
         return (1 - p[0]) ** 2 + 10.0 * (p[1] - p[0] ** 2) ** 2
 
 
+# slow tier: three optimiser compilations (5 s)
+@pytest.mark.slow
 def test_study_optimizer_is_jg_optimize_and_resumes_exactly(tmp_path):
     """The study's resumable loop takes jg.optimize's steps (the same L-BFGS and line search),
     and a run stopped after 2 steps and resumed from its saved state takes the steps of an

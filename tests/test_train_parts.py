@@ -78,6 +78,8 @@ def test_accessory_train_rolling_bearings_sized_to_the_journals():
     assert "Rolling bearings" in t.description
 
 
+# slow tier: it builds a train (6 s warm, 23 s as a worker's first train)
+@pytest.mark.slow
 def test_study_metrics_of_a_train(tmp_path):
     """A study of a train keeps by default every summary name of the model, the per-mesh and
     by-name per-bearing ones included (no life metrics on linear bearings), and refuses an
