@@ -434,8 +434,10 @@ def reduce_system(model: Gearbox, maneuver: AbstractManeuver, t_ramp) -> Reduced
     )
 
 
-def reduced_accel(maneuver, red: ReducedSystem, t, eta, etad):
-    """η̈ of the reduced equations (module docstring) at time `t`."""
+def reduced_accel(maneuver, red: ReducedSystem, t, eta, etad, forces=None):
+    """η̈ of the reduced equations (module docstring) at time `t`; `forces`: the nonlinear
+    elements' generalised forces when the caller has them already (one per element, as
+    `element_forces` returns them at these states)."""
     acc = -red.c - red.A_lin @ jnp.concatenate([eta, etad])
     if not red.base_folded:  # a steady maneuver has its base loads in c and A_lin (reduce_system)
         if maneuver.rotating:  # the node translations enter the rotating-frame terms only
@@ -445,20 +447,23 @@ def reduced_accel(maneuver, red: ReducedSystem, t, eta, etad):
         acc = red.base.add_to(acc, maneuver, t, u, ud)
     if maneuver.forced:  # zero-mean periodic external load (maneuver.PeriodicLoad)
         acc = acc + red.load_B @ maneuver.external_load(t, red.speed)
-    states = [(q0 + P @ eta, P @ etad) for q0, P in zip(red.el_q_s, red.el_Phi)]
-    for B, g in zip(red.el_B, element_forces(red.elements, t, states, startup_ramp(t, red.t_ramp))):
+    if forces is None:
+        states = [(q0 + P @ eta, P @ etad) for q0, P in zip(red.el_q_s, red.el_Phi)]
+        forces = element_forces(red.elements, t, states, startup_ramp(t, red.t_ramp))
+    for B, g in zip(red.el_B, forces):
         acc = acc + B @ g
     return acc
 
 
-def reduced_vector_field(t, y, args):
-    """The scaled first-order ODE of the reduced system; `args = (maneuver, reduced)`."""
+def reduced_vector_field(t, y, args, forces=None):
+    """The scaled first-order ODE of the reduced system; `args = (maneuver, reduced)`;
+    `forces`: as :func:`reduced_accel`."""
     maneuver, red = args
     m = red.Phi.shape[1]
     w_ref = red.w_ref
     eta = y[:m] * _Q_SCALE
     etad = y[m:] * (_Q_SCALE * w_ref)
-    etadd = reduced_accel(maneuver, red, t, eta, etad)
+    etadd = reduced_accel(maneuver, red, t, eta, etad, forces)
     f = jnp.concatenate([y[m:] * w_ref, etadd / (_Q_SCALE * w_ref)])
     # a static state outside the model's range is reported (RESULTS); integrate nothing then
     return jnp.where(red.valid, f, 0.0)
