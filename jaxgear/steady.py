@@ -124,6 +124,10 @@ class PeriodicOrbit(eqx.Module):
     - `monodromy`: the monodromy matrix whose eigenvalues are `multipliers` (the last one
       formed, or the given one updated on its dominant subspace: :func:`periodic_orbit`);
       a `monodromy_guess` for a nearby solve.
+    - `periods`: period integrations run (one per iteration, with or without tangent
+      columns, and a Rayleigh–Ritz check's own).
+    - `recorded`: with `record_every`, the state at steps 0, `record_every`, ... of the last
+      period integration, the one from `y0` (no derivatives; None otherwise).
     """
 
     y0: Array
@@ -134,6 +138,8 @@ class PeriodicOrbit(eqx.Module):
     newton_steps: Array
     jacobians: Array | None = None
     monodromy: Array | None = None
+    recorded: Array | None = None
+    periods: Array | None = None
 
 
 class _Shooting(eqx.Module):
@@ -150,73 +156,83 @@ class _Shooting(eqx.Module):
     contraction: float
     floquet_tol: float
     t0: float
+    # with fixed steps: y at every `record_every`-th step of each period integration is kept
+    # (the last one's is PeriodicOrbit.recorded); None: nothing kept
+    record_every: int | None = None
     # (setup, apply) of a structured monodromy product (fixed steps only): setup(args) → aux,
     # apply(aux, y, W, args, t0, period, n) → (P(y), ∂P/∂y W); None: forward-mode AD
     tangent_map: Any = eqx.field(static=True, default=None)
 
 
-def _fixed_steps(vector_field, y0, args, t0, period, n, every=None):
+def _fixed_steps(vector_field, y0, args, t0, period, n, every=None, record=None):
     """`n` equal steps of the 5th-order Tsitouras method (the :class:`UnrolledTsit5` step)
     over one period: a `lax.scan`, so differentiable in forward and reverse mode. Returns
-    the end state, or with `every` the states at steps 0, every, 2·every, ... (n/every)."""
+    the end state, or with `every` the states at steps 0, every, 2·every, ... (n/every).
+    With `record` (an integer) the end state and `y` (the first part of a tuple state) at
+    steps 0, record, 2·record, ... (n/record, d)."""
     term = dfx.ODETerm(vector_field)
     solver = UnrolledTsit5()
     h = period / n
+    keep = every is not None or record is not None
 
     def body(carry, k):
         y, f = carry
         t = t0 + k * h
         y1, _, _, f1, _ = solver.step(term, t, t + h, y, args, f, False)
-        return (y1, f1), (y if every is not None else None)
+        return (y1, f1), ((y[0] if isinstance(y, tuple) else y) if keep else None)
 
     (y, _), ys = jax.lax.scan(body, (y0, vector_field(t0, y0, args)), jnp.arange(float(n)))
+    if record is not None:
+        return y, ys[::record]
     return y if every is None else ys[::every]
 
 
 def _period_map(vector_field, y0, args, period, dtmax, cfg: _Shooting):
     """One period from `cfg.t0`: fixed steps (`cfg.fixed_steps`) or adaptive (diffrax,
-    forward mode only). Returns the end state and whether the integration succeeded."""
+    forward mode only). Returns the end state, whether the integration succeeded, and the
+    states kept (`cfg.record_every`; None when not kept)."""
     if cfg.fixed_steps is not None:
+        if cfg.record_every is not None:
+            y, ys = _fixed_steps(vector_field, y0, args, cfg.t0, period, cfg.fixed_steps,
+                                 record=cfg.record_every)
+            return y, jnp.all(jnp.isfinite(y)), ys
         y = _fixed_steps(vector_field, y0, args, cfg.t0, period, cfg.fixed_steps)
-        return y, jnp.all(jnp.isfinite(y))
+        return y, jnp.all(jnp.isfinite(y)), None
     controller = dfx.PIDController(rtol=cfg.ode_rtol, atol=cfg.ode_atol, pcoeff=0.3, icoeff=0.4,
                                    dtmax=dtmax)
     sol = dfx.diffeqsolve(dfx.ODETerm(vector_field), UnrolledTsit5(), cfg.t0, cfg.t0 + period,
                           period / 64.0, y0, args=args, saveat=dfx.SaveAt(t1=True),
                           stepsize_controller=controller, adjoint=dfx.ForwardMode(),
                           max_steps=cfg.max_steps, throw=False)
-    return sol.ys[-1], sol.result == dfx.RESULTS.successful
+    return sol.ys[-1], sol.result == dfx.RESULTS.successful, None
 
 
 def _value_and_monodromy(vector_field, y, args, period, dtmax, cfg):
     """P(y), the monodromy matrix ∂P/∂y (forward mode, all columns at once: `jax.jacfwd`),
-    and the integration's success."""
+    the integration's success and the states kept (:func:`_period_map`)."""
     def f(z):
         out = _period_map(vector_field, z, args, period, dtmax, cfg)
         return out[0], out
 
-    J, (py, ok) = jax.jacfwd(f, has_aux=True)(y)
-    return py, J, ok
+    J, (py, ok, ys) = jax.jacfwd(f, has_aux=True)(y)
+    return py, J, ok, ys
 
 
-def _ritz(jmul, y, J, tol, k):
-    """Rayleigh–Ritz check of the dominant Floquet multipliers of `J` at the solution `y`.
-
-    Q: an orthonormal basis of the real and imaginary parts of the eigenvectors of the
-    `k + 1` largest multipliers of J (one of each conjugate pair: 2k + 2 columns); `J(y) Q`
-    = `jmul(y, Q)` (the exact monodromy matrix on that subspace: one jvp per column, or the
-    structured product). Returns whether the
-    2k largest Ritz pairs (λ, x = Q z) of `Qᵀ J(y) Q` (the last pair of the subspace is the
-    least accurate: it is not checked) have the residual ‖J(y)x − λx‖ ≤ `tol`, and J
-    updated to act as J(y) on span Q (`J + (J(y)Q − JQ)Qᵀ`): its eigenvalues are the
-    multipliers reported."""
+def _ritz_basis(J, k):
+    """The subspace of the Rayleigh–Ritz check (:func:`_ritz`): an orthonormal basis of the
+    real and imaginary parts of the eigenvectors of the `k + 1` largest multipliers of `J`
+    (one of each conjugate pair: 2k + 2 columns)."""
     mu, V = jnp.linalg.eig(J)
     amu = jnp.abs(mu)
     key = jnp.where(mu.imag >= 0.0, -amu, jnp.inf)  # one of each conjugate pair
     top = jnp.argsort(key)[:k + 1]
     W = jnp.concatenate([V[:, top].real, V[:, top].imag], axis=1)
     Q, _ = jnp.linalg.qr(W)
-    JQ = jmul(y, Q)
+    return Q
+
+
+def _ritz_check(Q, JQ, J, tol, k):
+    """The test of :func:`_ritz` from the basis `Q` and `JQ` = J(y) Q."""
     lam, Z = jnp.linalg.eig(Q.T @ JQ)
     X = Q.astype(Z.dtype) @ Z
     res = jnp.linalg.norm(JQ.astype(Z.dtype) @ Z - X * lam[None, :], axis=0) / jnp.maximum(
@@ -226,6 +242,21 @@ def _ritz(jmul, y, J, tol, k):
     return ok, J + (JQ - J @ Q) @ Q.T
 
 
+def _ritz(jmul, y, J, tol, k):
+    """Rayleigh–Ritz check of the dominant Floquet multipliers of `J` at the solution `y`.
+
+    Q (:func:`_ritz_basis`): an orthonormal basis of the real and imaginary parts of the
+    eigenvectors of the `k + 1` largest multipliers of J (one of each conjugate pair: 2k + 2
+    columns); `J(y) Q` = `jmul(y, Q)` (the exact monodromy matrix on that subspace: one jvp
+    per column, or the structured product). Returns whether the
+    2k largest Ritz pairs (λ, x = Q z) of `Qᵀ J(y) Q` (the last pair of the subspace is the
+    least accurate: it is not checked) have the residual ‖J(y)x − λx‖ ≤ `tol`, and J
+    updated to act as J(y) on span Q (`J + (J(y)Q − JQ)Qᵀ`): its eigenvalues are the
+    multipliers reported."""
+    Q = _ritz_basis(J, k)
+    return _ritz_check(Q, jmul(y, Q), J, tol, k)
+
+
 def _shoot(inputs):
     """The primal shooting solve (implicit_jvp's `fn_primal`): Newton / chord iterations on
     r(y) = P(y) − y, the monodromy matrix reused while the residual contracts.
@@ -233,69 +264,102 @@ def _shoot(inputs):
     One loop whose every pass evaluates P at the current iterate — with the monodromy
     matrix when one is due (the start unless a matrix is given, `"newton"`, slow
     contraction, or a final one for the Floquet multipliers), so that the program holds a
-    single copy of the Jacobian integration (compile time)."""
+    single copy of the Jacobian integration (compile time). With a structured monodromy
+    product (`cfg.tangent_map`), a pass whose iterate is predicted to converge (the chord's
+    contraction so far applied to its residual) also carries the columns of the
+    Rayleigh–Ritz check (:func:`_ritz`) through its period integration: when it converges,
+    the check needs no integration of its own; when it does not, those columns are lost
+    (a few tangent columns on one period)."""
     vector_field, y_guess, args, period, dtmax, cfg, J0, have_J0 = inputs
     d = y_guess.shape[0]
     eye = jnp.eye(d)
     k_ritz = min(6, max(d // 2 - 1, 1))
+    n_q = min(2 * k_ritz + 2, d)  # the columns of _ritz_basis
 
     def pmap(z):
         return _period_map(vector_field, z, args, period, dtmax, cfg)
 
     tm = cfg.tangent_map if cfg.fixed_steps is not None else None
     aux = tm[0](args) if tm is not None else None
+    rec = cfg.record_every if cfg.fixed_steps is not None else None
+
+    def apply_tm(y, W):  # (P(y), ∂P/∂y W, the states kept)
+        if rec is None:
+            p, JW = tm[1](aux, y, W, args, cfg.t0, period, cfg.fixed_steps)
+            return p, JW, None
+        return tm[1](aux, y, W, args, cfg.t0, period, cfg.fixed_steps, every=rec)
 
     def value_and_monodromy(y):
         if tm is None:
             return _value_and_monodromy(vector_field, y, args, period, dtmax, cfg)
-        p, J = tm[1](aux, y, eye, args, cfg.t0, period, cfg.fixed_steps)
-        return p, J, jnp.all(jnp.isfinite(p))
+        p, J, ys = apply_tm(y, eye)
+        return p, J, jnp.all(jnp.isfinite(p)), ys
 
     def jmul(y, W):
         if tm is None:
             return jax.vmap(lambda w: jax.jvp(lambda z: pmap(z)[0], (y,), (w,))[1], in_axes=1,
                             out_axes=1)(W)
-        return tm[1](aux, y, W, args, cfg.t0, period, cfg.fixed_steps)[1]
+        return apply_tm(y, W)[1]
 
-    def evaluate(y, J, yJ, nj, need_j):
+    no_q = (jnp.zeros((d, n_q)), jnp.zeros((d, n_q)), jnp.asarray(False))
+
+    def evaluate(y, J, yJ, nj, mode, Jb):
+        # mode 0: P(y); 1: P(y) and the monodromy matrix; 2: P(y) and J(y)Q on the basis Q of
+        # the Rayleigh–Ritz check of Jb (structured product only)
+        def plain(_):
+            p, ok, ys = pmap(y)
+            return (p, J, yJ, nj, ok, ys) + no_q
+
         def with_j(_):
-            p, Jn, ok = value_and_monodromy(y)
-            return p, Jn, y, nj + 1, ok
+            p, Jn, ok, ys = value_and_monodromy(y)
+            return (p, Jn, y, nj + 1, ok, ys) + no_q
 
-        def without(_):
-            p, ok = pmap(y)
-            return p, J, yJ, nj, ok
+        def with_q(_):
+            Q = _ritz_basis(Jb, k_ritz)
+            p, JQ, ys = apply_tm(y, Q)
+            return p, J, yJ, nj, jnp.all(jnp.isfinite(p)), ys, Q, JQ, jnp.asarray(True)
 
-        return jax.lax.cond(need_j, with_j, without, None)
+        branches = (plain, with_j) if tm is None else (plain, with_j, with_q)
+        return jax.lax.switch(mode, branches, None)
 
-    def floquet(y, J, Jb, yJ, scale):
+    def floquet(y, J, Jb, yJ, scale, Q, JQ, have_q):
         # the last J serves as it is if formed within the Newton tolerance of the solution;
         # otherwise (formed at an earlier iterate, or given: the previous speed of a sweep)
         # if its dominant multipliers pass the Rayleigh–Ritz check at y (then J is updated
-        # on their subspace)
+        # on their subspace; J(y)Q from this pass's integration when it carried Q)
         # (on the matrix as formed or given, Jb: Broyden's updates serve the iterations only)
         near = jnp.max(jnp.abs(y - yJ)) <= scale
-        return jax.lax.cond(near, lambda _: (jnp.asarray(True), J),
-                            lambda _: _ritz(jmul, y, Jb, cfg.floquet_tol, k_ritz), None)
+
+        def ritz(_):  # (+ the period integrations it ran)
+            return jax.lax.cond(
+                have_q, lambda _: _ritz_check(Q, JQ, Jb, cfg.floquet_tol, k_ritz) + (0,),
+                lambda _: _ritz(jmul, y, Jb, cfg.floquet_tol, k_ritz) + (1,), None)
+
+        return jax.lax.cond(near, lambda _: (jnp.asarray(True), J, 0), ritz, None)
 
     inf = jnp.asarray(jnp.inf)
     have_J0 = jnp.asarray(have_J0)
+    ys0 = None if rec is None else jnp.zeros((cfg.fixed_steps // rec, d))
     # state: pass, y, the step that led to y, the residual before, J, where J was formed,
-    # Jacobians formed, integration ok, converged, J due, phase (0 Newton, 1 final J, 2 done,
-    # 3 iteration limit: at most `newton_steps` steps)
+    # Jacobians formed, integration ok, converged, the next pass's mode (evaluate), phase (0
+    # Newton, 1 final J, 2 done, 3 iteration limit: at most `newton_steps` steps), residual,
+    # the last step, the matrix as formed, the states kept by the last pass, the period
+    # integrations run
     init = (jnp.asarray(0), y_guess, inf, inf, jnp.asarray(J0, dtype=float),
             jnp.where(have_J0, inf, y_guess), jnp.asarray(0), jnp.asarray(True),
-            jnp.asarray(False), ~have_J0, jnp.asarray(0), inf, jnp.zeros(d),
-            jnp.asarray(J0, dtype=float))
+            jnp.asarray(False), jnp.where(have_J0, 0, 1).astype(jnp.int32), jnp.asarray(0), inf,
+            jnp.zeros(d),
+            jnp.asarray(J0, dtype=float), ys0, jnp.asarray(0))
 
     def cond(c):
         y, ok, phase = c[1], c[7], c[10]
         return (phase < 2) & ok & jnp.all(jnp.isfinite(y))
 
     def body(c):
-        k, y, dy_max, r_prev, J, yJ, nj, _, conv, need_j, phase, _, dy_prev, Jb = c
+        k, y, dy_max, r_prev, J, yJ, nj, _, conv, mode, phase, _, dy_prev, Jb, _, n_int = c
         J_kept = J
-        p, J, yJ, nj, ok = evaluate(y, J, yJ, nj, need_j)
+        p, J, yJ, nj, ok, ys, Q, JQ, have_q = evaluate(y, J, yJ, nj, mode, Jb)
+        need_j = mode == 1
         Jb = jnp.where(need_j, J, Jb)  # the matrix as formed (or given)
         r = p - y
         r_max = jnp.max(jnp.abs(r))
@@ -316,20 +380,30 @@ def _shoot(inputs):
         # root, and one period integration fewer is spent confirming it)
         conv = (phase == 1) | ((r_max <= scale)
                                & ((dy_max <= scale) | (jnp.max(jnp.abs(dy)) <= scale)))
-        fl, J = jax.lax.cond(conv & (phase == 0), lambda _: floquet(y, J, Jb, yJ, scale),
-                             lambda _: (jnp.asarray(True), J), None)
+        fl, J, extra = jax.lax.cond(conv & (phase == 0),
+                                    lambda _: floquet(y, J, Jb, yJ, scale, Q, JQ, have_q),
+                                    lambda _: (jnp.asarray(True), J, 0), None)
         phase = jnp.where(conv, jnp.where(fl | (phase == 1), 2, 1), 0)
         phase = jnp.where((phase == 0) & (k >= cfg.newton_steps), 3, phase)  # no steps left
         step = phase == 0
         y_next = jnp.where(step, y + dy, y)
         slow = r_max > cfg.contraction * r_prev
-        need_j = jnp.where(step, (cfg.method == "newton") | slow, phase == 1)
+        need_next = jnp.where(step, (cfg.method == "newton") | slow, phase == 1)
+        # the Rayleigh–Ritz columns ride along when the next iterate is predicted to
+        # converge (this step's contraction r/r_prev applied once more) and its check would
+        # be needed (J not formed within the tolerance of it)
+        pred = jnp.where(jnp.isfinite(r_prev) & (r_prev > 0.0),
+                         r_max * (r_max / jnp.where(r_prev > 0.0, r_prev, 1.0)), inf)
+        far = jnp.max(jnp.abs(y_next - yJ)) > scale
+        with_q = (tm is not None) & step & (pred <= 0.5 * scale) & far
+        mode = jnp.where(need_next, 1, jnp.where(with_q, 2, 0)).astype(jnp.int32)
         return (k + 1, y_next, jnp.where(step, jnp.max(jnp.abs(dy)), dy_max), r_max, J, yJ, nj,
-                ok, conv, need_j, phase, r_max, jnp.where(step, dy, 0.0), Jb)
+                ok, conv, mode, phase, r_max, jnp.where(step, dy, 0.0), Jb, ys, n_int + 1 + extra)
 
-    k, y, _, _, J, _, nj, ok, conv, _, phase, rnorm, _, _ = jax.lax.while_loop(cond, body, init)
+    k, y, _, _, J, _, nj, ok, conv, _, phase, rnorm, _, _, ys, n_int = jax.lax.while_loop(
+        cond, body, init)
     conv = conv & (phase == 2) & ok & jnp.all(jnp.isfinite(y)) & jnp.all(jnp.isfinite(J))
-    return y, jax.lax.stop_gradient((J, conv, rnorm, k, nj))
+    return y, jax.lax.stop_gradient((J, conv, rnorm, k, nj, ys, n_int))
 
 
 def _shoot_rewrite(root, aux, inputs):
@@ -359,6 +433,7 @@ def periodic_orbit(
     monodromy_guess: Float[ArrayLike, "d d"] | None = None,
     use_guess: ArrayLike = True,
     tangent_map: tuple[Callable, Callable] | None = None,
+    record_every: int | None = None,
 ) -> PeriodicOrbit:
     r"""A periodic orbit of `dy/dt = vector_field(t, y, args)` of period `period` by shooting.
 
@@ -377,10 +452,10 @@ def periodic_orbit(
     The Floquet multipliers are the eigenvalues of the last $J$ formed when it was formed
     within the Newton tolerance of the solution. Otherwise (formed at an earlier iterate, or
     given as `monodromy_guess`) a Rayleigh–Ritz check at the solution: on the subspace $Q$
-    of the real and imaginary parts of the eigenvectors of its six largest multipliers
-    (one of each conjugate pair, twelve columns) $J(y^*)Q$ is formed by one `jvp` per
-    column; if every Ritz pair of $Q^TJ(y^*)Q$ at least as large as the largest multiplier
-    outside $Q$ has the residual $\|J(y^*)x - λx\| \le$ `floquet_tol`, $J$ is updated to
+    of the real and imaginary parts of the eigenvectors of its seven largest multipliers
+    (one of each conjugate pair, fourteen columns; fewer for a small system) $J(y^*)Q$ is
+    formed by one `jvp` per column (or the `tangent_map`); if the twelve largest Ritz pairs
+    of $Q^TJ(y^*)Q$ have the residual $\|J(y^*)x - λx\| \le$ `floquet_tol`, $J$ is updated to
     act as $J(y^*)$ on $Q$ and its eigenvalues are reported; otherwise $J$ is formed anew
     at the solution.
 
@@ -409,6 +484,14 @@ def periodic_orbit(
       `setup(args)` → `aux` (once per solve), `apply(aux, y, W, args, t0, period, n)` →
       `(P(y), ∂P/∂y · W)` for a `(d, c)` block `W` (the gearbox's is the variational equation
       in modal coordinates, docs/steady-state.md#method-shooting); default: `jax.jacfwd`.
+      With a `tangent_map`, an iteration predicted to converge (the contraction so far
+      applied to its residual) integrates the Rayleigh–Ritz columns with its period, so the
+      check costs no integration of its own when it does converge.
+    - `record_every`: with `fixed_steps` (a divisor of it), keep the state at every
+      `record_every`-th step of each period integration; the last one's (the integration
+      from the solution) is returned as `recorded` (the orbit's samples without a further
+      integration). A `tangent_map`'s `apply` is then called with the keyword
+      `every=record_every` and returns those states as a third output.
 
     **Returns:** :class:`PeriodicOrbit` (never raises: see `converged`).
     """
@@ -416,6 +499,11 @@ def periodic_orbit(
         raise ValueError(f"periodic_orbit: method={method!r}; expected 'newton' or 'chord'")
     if fixed_steps is not None and not (isinstance(fixed_steps, int) and fixed_steps >= 1):
         raise ValueError(f"periodic_orbit: fixed_steps={fixed_steps!r} must be an integer >= 1")
+    if record_every is not None and not (
+            fixed_steps is not None and isinstance(record_every, int) and record_every >= 1
+            and fixed_steps % record_every == 0):
+        raise ValueError(f"periodic_orbit: record_every={record_every!r} must be a divisor of "
+                         f"fixed_steps={fixed_steps!r}")
     y_guess = jnp.asarray(y_guess, dtype=float)
     period = jnp.asarray(period, dtype=float)
     dtmax_ = period / 8.0 if dtmax is None else jnp.asarray(dtmax, dtype=float)
@@ -423,7 +511,7 @@ def periodic_orbit(
                     ode_atol=float(ode_atol), max_steps=int(max_steps),
                     newton_steps=int(newton_steps), fixed_steps=fixed_steps, method=method,
                     contraction=float(contraction), floquet_tol=float(floquet_tol),
-                    t0=float(t0), tangent_map=tangent_map)
+                    t0=float(t0), tangent_map=tangent_map, record_every=record_every)
     d = y_guess.shape[0]
     if monodromy_guess is None:
         J0, have = jnp.zeros((d, d)), jnp.asarray(False)
@@ -437,7 +525,7 @@ def periodic_orbit(
               jax.lax.stop_gradient(J0), have)
     # (under the test suite's jaxtyping hook the functions are wrapped in closures;
     # implicit_jvp wants the global functions themselves)
-    y, (J, conv, rnorm, k, nj) = implicit_jvp(getattr(_shoot, "__wrapped__", _shoot),
+    y, (J, conv, rnorm, k, nj, ys, n_int) = implicit_jvp(getattr(_shoot, "__wrapped__", _shoot),
                                               getattr(_shoot_rewrite, "__wrapped__",
                                                       _shoot_rewrite),
                                               inputs, frozenset(), lx.LU())
@@ -445,7 +533,7 @@ def periodic_orbit(
     mult = mult[jnp.argsort(-jnp.abs(mult))]
     return PeriodicOrbit(y0=y, multipliers=mult, stable=jnp.max(jnp.abs(mult)) < 1.0,
                          converged=conv, residual=rnorm, newton_steps=k, jacobians=nj,
-                         monodromy=J)
+                         monodromy=J, recorded=ys, periods=n_int)
 
 
 def _integrate(vector_field, y0, args, t0, t1, ode, ts=None):
@@ -647,7 +735,8 @@ def _modal_frame(args) -> _ModalFrame:
 def _modal_tangent(t, y, Z, args, fr: _ModalFrame):
     r"""∂f/∂y (t, y) X Z in modal coordinates (Xinv of it): the tangent columns `Z` (d, c) of
     the scaled reduced field, without forming the dense linear part or the elements' full
-    Jacobians.
+    Jacobians; and the nonlinear elements' generalised forces at (t, y), evaluated on the
+    way (the field's own: :func:`_modal_field`).
 
     The linear part is the band of Xinv L X. The run-time mesh force's derivative is
     $dg = -V(∂_qF_n\cdot dq + ∂_{\dot q}F_n\cdot d\dot q) - F_n V'(e_d\cdot dq)$
@@ -664,11 +753,12 @@ def _modal_tangent(t, y, Z, args, fr: _ModalFrame):
         + fr.lo[:, None] * jnp.roll(Z, 1, axis=0)
     dZ = jax.lax.cond(fr.dense, lambda: dZ + fr.R @ Z, lambda: dZ)
     ramp = startup_ramp(t, red.t_ramp)
+    forces = []
     for el, q0, P, H, Hd, Bz in zip(red.elements, red.el_q_s, red.el_Phi, fr.H, fr.Hd, fr.Bz):
         q, qd = q0 + P @ eta, P @ etad
         fm = getattr(el, "force_model", None)
         if isinstance(fm, RuntimeMesh):
-            _, (V, Vp, F, F_q, F_qd) = _runtime_mesh_force(fm, t, q, qd, ramp, partials=True)
+            g, (V, Vp, F, F_q, F_qd) = _runtime_mesh_force(fm, t, q, qd, ramp, partials=True)
             a = H.T @ F_q + Hd.T @ F_qd
             b = H.T @ fm.e_d
             dZ = dZ - jnp.outer(Bz @ V, a @ Z) - jnp.outer(F * (Bz @ Vp), b @ Z)
@@ -676,9 +766,10 @@ def _modal_tangent(t, y, Z, args, fr: _ModalFrame):
             def force(qq, qqd, el=el):
                 return el.generalized_force(t, qq, qqd, ramp)
 
-            dG = jax.vmap(lambda dq, dqd, x=(q, qd), f=force: jax.jvp(f, x, (dq, dqd))[1],
-                          in_axes=1, out_axes=1)(H @ Z, Hd @ Z)
+            g, lin = jax.linearize(force, q, qd)
+            dG = jax.vmap(lin, in_axes=1, out_axes=1)(H @ Z, Hd @ Z)
             dZ = dZ + Bz @ dG
+        forces.append(g)
     if maneuver.rotating and not red.base_folded:  # node motions enter the base loads
         def base_acc(e, ed):
             u, ud = red.u_s + red.Phi_P @ e, red.Phi_P @ ed
@@ -687,7 +778,7 @@ def _modal_tangent(t, y, Z, args, fr: _ModalFrame):
         dA = jax.vmap(lambda de, ded: jax.jvp(base_acc, (eta, etad), (de, ded))[1],
                       in_axes=1, out_axes=1)((s * fr.X[:m]) @ Z, (s * w) * fr.X[m:] @ Z)
         dZ = dZ + (fr.Xinv[:, m:] / (s * w)) @ dA
-    return jnp.where(red.valid, dZ, 0.0)
+    return jnp.where(red.valid, dZ, 0.0), tuple(forces)
 
 
 def _modal_field(t, yz, a):
@@ -695,15 +786,23 @@ def _modal_field(t, yz, a):
     augmented state (y, Z); `a = (args, frame)`)."""
     args, fr = a
     y, Z = yz
-    return _gearbox_field(t, y, args), _modal_tangent(t, y, Z, args, fr)
+    dZ, forces = _modal_tangent(t, y, Z, args, fr)
+    # the field with the elements' forces of the tangent (one mesh evaluation per stage; the
+    # values of _gearbox_field, whose time term is zero: this product is not differentiated)
+    return reduced_vector_field(t, y, args, forces), dZ
 
 
-def _modal_monodromy_times(fr, y, W, args, t0, period, n):
+def _modal_monodromy_times(fr, y, W, args, t0, period, n, every=None):
     """P(y) and ∂P/∂y W over `n` fixed steps from `t0`: the variational equation integrated
     with the period (the same Tsitouras steps, so the product is the derivative of the
-    discrete map, to round-off), in modal coordinates."""
-    yT, ZT = _fixed_steps(_modal_field, (y, fr.Xinv @ W), (args, fr), t0, period, n)
-    return yT, fr.X @ ZT
+    discrete map, to round-off), in modal coordinates. With `every`, also y at steps 0,
+    every, 2·every, ..."""
+    if every is None:
+        yT, ZT = _fixed_steps(_modal_field, (y, fr.Xinv @ W), (args, fr), t0, period, n)
+        return yT, fr.X @ ZT
+    (yT, ZT), ys = _fixed_steps(_modal_field, (y, fr.Xinv @ W), (args, fr), t0, period, n,
+                                record=every)
+    return yT, fr.X @ ZT, ys
 
 
 #: the structured monodromy product of the gearbox (periodic_orbit's `tangent_map`)
@@ -949,13 +1048,50 @@ def _check_maneuver(maneuver: AbstractManeuver, where: str) -> None:
 # ------------------------------------------------------------------------- outputs
 
 
-def _sample(model, maneuver, s, y0, period, n_samples, ode, steps=None):
+def _record_every(st, n_samples):
+    """The shooting's `record_every` for samples of its own steps (:func:`_sample`): the
+    steps per sample when the fixed steps are a whole number per sample, else None."""
+    if st.steps is None or st.steps % n_samples:
+        return None
+    return st.steps // n_samples
+
+
+@eqx.filter_custom_jvp
+def _orbit_states(y0, args, period, recorded, n, every):
+    """The states at steps 0, every, 2·every, ... of the `n`-step period integration from
+    `y0` (:func:`_fixed_steps`): `recorded` — the shooting's own last period integration,
+    the one from the solution `y0`, kept without derivatives — as the value; the derivative
+    is that of the same integration (computed only when derivatives are taken)."""
+    return recorded
+
+
+@_orbit_states.def_jvp
+def _orbit_states_jvp(primals, tangents):
+    y0, args, period, recorded, n, every = primals
+    x = (y0, args, period)
+    dyn, static = eqx.partition(x, eqx.is_inexact_array)
+    t_dyn = jax.tree_util.tree_map(
+        lambda p, t: None if p is None else (jnp.zeros_like(p) if t is None else t),
+        dyn, tangents[:3], is_leaf=lambda v: v is None)
+
+    def states(d):
+        y0_, args_, period_ = eqx.combine(d, static)
+        return _fixed_steps(_gearbox_field, y0_, args_, 0.0, period_, n, every=every)
+
+    return recorded, jax.jvp(states, (dyn,), (t_dyn,))[1]
+
+
+def _sample(model, maneuver, s, y0, period, n_samples, ode, steps=None, recorded=None):
     """Outputs of the orbit from y0 at n_samples equally spaced times over one period: with
     `steps` (equal steps per period) the fixed-step integration of the shooting, at least
-    as many steps, a whole number per sample; otherwise adaptive (`ode`)."""
+    as many steps, a whole number per sample (`recorded`: its states at the samples, kept
+    by the shooting: :func:`_record_every`, :func:`_orbit_states`); otherwise adaptive
+    (`ode`)."""
     m = s.Phi.shape[1]
     ts = period * jnp.arange(float(n_samples)) / n_samples
-    if steps is None:
+    if recorded is not None:
+        ys = _orbit_states(y0, (maneuver, s), period, recorded, steps, steps // n_samples)
+    elif steps is None:
         ys, _ = _integrate(_gearbox_field, y0, (maneuver, s), 0.0,
                            period * (1 - 0.5 / n_samples), ode, ts=ts)
     else:
@@ -1122,7 +1258,9 @@ def _solve(model, maneuver, y_guess, st: _Settings, J0=None, have_J0=True):
                            dtmax=ode[2], max_steps=st.max_steps, newton_steps=st.newton_steps,
                            method=st.method, fixed_steps=st.steps, contraction=st.contraction,
                            floquet_tol=st.floquet_tol, monodromy_guess=J0, use_guess=have_J0,
-                           tangent_map=_MODAL_TANGENT if st.monodromy == "modal" else None)
+                           tangent_map=_MODAL_TANGENT if st.monodromy == "modal" else None,
+                           record_every=_record_every(st, st.samples_per_mesh_period
+                                                      * st.n_periods))
     orbit = eqx.tree_at(lambda o: o.converged, orbit, orbit.converged & s.valid)
     return s, period, ode, orbit
 
@@ -1141,7 +1279,7 @@ def _steady_core(model, maneuver, y_guess, st: _Settings):
     s, period, ode, orbit = _solve(model, maneuver, y_guess, st)
     n_s = st.samples_per_mesh_period * st.n_periods
     ts, q, qdot, accel, mesh_out, loads = _sample(model, maneuver, s, orbit.y0, period, n_s, ode,
-                                                  st.steps)
+                                                  st.steps, orbit.recorded)
     # the metrics and the orbit's start in full coordinates in the same compiled program
     # (evaluated op by op afterwards they cost more than a period integration)
     metrics = steady_metrics(mesh_out, loads, accel, **_metric_names(model))
@@ -1404,7 +1542,7 @@ def _sweep_point(model, maneuver, y_guess, J0, have_J0, st: _Settings):
     s, period, ode, orbit = _solve(model, maneuver, y_guess, st, J0, have_J0)
     n_s = st.samples_per_mesh_period * st.n_periods
     _, _, _, accel, mesh_out, loads = _sample(model, maneuver, s, orbit.y0, period, n_s, ode,
-                                              st.steps)
+                                              st.steps, orbit.recorded)
     return orbit, steady_metrics(mesh_out, loads, accel, **_metric_names(model)), s.valid
 
 

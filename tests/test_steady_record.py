@@ -1,0 +1,96 @@
+"""The shooting's kept states and its Rayleigh–Ritz columns carried by a converging
+iteration (jaxgear.steady.periodic_orbit: `record_every`, `tangent_map`), on a small
+forced Mathieu chain (16 states: fast)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxgear import steady as S
+from jaxgear.steady import periodic_orbit
+
+N_STEPS, EVERY = 48, 4
+
+
+def _chain_field(t, y, p):
+    """Eight masses in a chain with a periodic stiffness, damping, a weak cubic spring and a
+    harmonic force (period 2π/ω)."""
+    n = y.shape[0] // 2
+    x, v = y[:n], y[n:]
+    K = p["K"] * (1.0 + 0.2 * jnp.cos(p["w"] * t))
+    f = p["f0"] + p["f"] * jnp.cos(p["w"] * t)
+    return jnp.concatenate([v, f - K @ x - p["C"] @ v - p["g"] * x**3])
+
+
+def _params():
+    n = 8
+    K = 2.0 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1)
+    K[0, 0] = K[-1, -1] = 1.5
+    K = 4.0 * K + 0.5 * np.eye(n)
+    return {"K": jnp.asarray(K), "C": jnp.asarray(0.02 * np.eye(n) + 0.005 * K),
+            "f0": jnp.linspace(0.2, 0.5, n), "f": jnp.linspace(0.3, 0.1, n), "g": 0.01,
+            "w": 1.3}
+
+
+def _apply(aux, y, W, args, t0, period, n, every=None):
+    """A tangent map by forward mode, one jvp per column (the generic product)."""
+    def end(z):
+        return S._fixed_steps(_chain_field, z, args, t0, period, n)
+
+    JW = jax.vmap(lambda w: jax.jvp(end, (y,), (w,))[1], in_axes=1, out_axes=1)(W)
+    if every is None:
+        return end(y), JW
+    p, ys = S._fixed_steps(_chain_field, y, args, t0, period, n, record=every)
+    return p, JW, ys
+
+
+@pytest.fixture(scope="module")
+def orbits():
+    p = _params()
+    period = 2.0 * np.pi / p["w"]
+    kw = {"period": period, "fixed_steps": N_STEPS, "method": "chord", "rtol": 1e-10,
+          "atol": 1e-10, "record_every": EVERY}
+    solve = jax.jit(lambda p, tm: periodic_orbit(_chain_field, jnp.zeros(16), p, **kw,
+                                                 tangent_map=(lambda a: None, _apply)
+                                                 if tm else None), static_argnums=1)
+    return p, period, solve(p, True), solve(p, False)
+
+
+def test_kept_states_are_the_period_from_the_solution(orbits):
+    p, period, with_tm, plain = orbits
+    for o in (with_tm, plain):
+        assert bool(o.converged)
+        assert o.recorded.shape == (N_STEPS // EVERY, 16)
+        ref = S._fixed_steps(_chain_field, o.y0, p, 0.0, period, N_STEPS, every=EVERY)
+        np.testing.assert_allclose(o.recorded, ref, rtol=0, atol=1e-13 * float(jnp.max(
+            jnp.abs(ref))))
+        np.testing.assert_array_equal(o.recorded[0], o.y0)
+
+
+def test_ritz_columns_ride_along_with_the_converging_iteration(orbits):
+    """With a tangent map the check's columns came with the last iteration's period (no
+    integration of their own); without one the check ran its own. The same orbit, the same
+    multipliers to round-off, and the chord method needed the check (the matrix was formed
+    at the start, not at the solution)."""
+    _, _, with_tm, plain = orbits
+    assert int(with_tm.jacobians) == int(plain.jacobians)
+    assert int(with_tm.newton_steps) == int(plain.newton_steps) >= 3  # chord steps
+    assert int(with_tm.periods) == int(with_tm.newton_steps)
+    assert int(plain.periods) == int(plain.newton_steps) + 1
+    np.testing.assert_allclose(with_tm.y0, plain.y0, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(with_tm.multipliers, plain.multipliers, rtol=0, atol=1e-9)
+    # the multipliers are those of the monodromy matrix at the solution
+    J = jax.jacfwd(lambda z: S._fixed_steps(_chain_field, z, _params(), 0.0,
+                                            2.0 * np.pi / 1.3, N_STEPS))(with_tm.y0)
+    mu = np.linalg.eigvals(np.asarray(J))
+    top = np.sort(np.abs(mu))[::-1][:6]
+    np.testing.assert_allclose(np.abs(with_tm.multipliers[:6]), top, atol=1e-6)
+
+
+def test_record_every_must_divide_the_steps():
+    with pytest.raises(ValueError, match="record_every=5 must be a divisor of fixed_steps=48"):
+        periodic_orbit(_chain_field, jnp.zeros(16), _params(), period=1.0, fixed_steps=48,
+                       record_every=5)
+    with pytest.raises(ValueError, match="record_every=4 must be a divisor of fixed_steps=None"):
+        periodic_orbit(_chain_field, jnp.zeros(16), _params(), period=1.0, record_every=4)
