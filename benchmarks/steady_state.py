@@ -4,6 +4,12 @@
     python benchmarks/steady_state.py sweep  [--mesh-size-mm 20] [--speeds 200] [--out FILE]
     python benchmarks/steady_state.py hb     [--out FILE]
 
+`--single-thread` (any of them): XLA's CPU runtime on one thread (`PJRT_NPROC=1`, set before
+JAX starts; both sides of every comparison run under it). With the default thread pool on
+a 2-core machine the independent operations of one step are handed between threads, and
+the time integration's warm time moves between two levels (≈ 150 and ≈ 240 ms on the AGB,
+from one call to the next in the same process): one thread gives steadier figures.
+
 `single`: the `agb_linear` case without runouts (mesh-periodic) at its operating point. The
 reference is a tight steady state (adaptive period integration to 1e-10, Newton to 1e-9),
 which tests/test_steady.py checks against a long time integration. Compared with it on DTE RMS
@@ -49,7 +55,11 @@ import dataclasses
 import json
 import math
 import os
+import sys
 import time
+
+if "--single-thread" in sys.argv:  # must be set before JAX creates its CPU client
+    os.environ["PJRT_NPROC"] = "1"
 
 import jax
 
@@ -226,7 +236,8 @@ def single(args):
             "steady_jacfwd_s": min(t_ad),
             "targets": per_target,
             "scans": {str(r): {str(n): v for n, v in e.items()} for r, e in scans.items()},
-            "cpus": os.cpu_count(), "load_start": load0, "load_end": os.getloadavg()[0]}
+            "cpus": os.cpu_count(), "single_thread": bool(args.single_thread),
+            "load_start": load0, "load_end": os.getloadavg()[0]}
 
 
 def sweep(args):
@@ -361,6 +372,8 @@ def main():
     p.add_argument("--predictor", choices=("secant", "previous"), default="secant")
     p.add_argument("--compare", action="store_true",
                    help="sweep: also time the sweep that forms a monodromy matrix at every speed")
+    p.add_argument("--single-thread", action="store_true",
+                   help="XLA's CPU runtime on one thread (PJRT_NPROC=1), both sides")
     p.add_argument("--out", default=None)
     args = p.parse_args()
     r = {"single": single, "sweep": sweep, "hb": hb}[args.what](args)
