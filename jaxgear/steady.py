@@ -112,12 +112,13 @@ class PeriodicOrbit(eqx.Module):
 
     **Fields:**
 
-    - `y0`: the state at `t0` on the orbit.
+    - `y0`: the state at `t0` on the orbit (not converged: the last iterate evaluated, the
+      one whose `residual` and `recorded` states these are).
     - `multipliers`: Floquet multipliers (eigenvalues of the monodromy matrix), complex,
       sorted by decreasing modulus.
     - `stable`: all multipliers inside the unit circle (bool array).
     - `converged`: Newton converged and the state is finite (bool array).
-    - `residual`: max-norm of `P(y0) − y0` at the solution (state units).
+    - `residual`: max-norm of `P(y0) − y0` (state units).
     - `newton_steps`: Newton (or chord) iterations used.
     - `jacobians`: monodromy matrices formed (each one a period integration with `d`
       tangent columns; the dominant cost).
@@ -167,9 +168,9 @@ class _Shooting(eqx.Module):
 def _fixed_steps(vector_field, y0, args, t0, period, n, every=None, record=None):
     """`n` equal steps of the 5th-order Tsitouras method (the :class:`UnrolledTsit5` step)
     over one period: a `lax.scan`, so differentiable in forward and reverse mode. Returns
-    the end state, or with `every` the states at steps 0, every, 2·every, ... (n/every).
-    With `record` (an integer) the end state and `y` (the first part of a tuple state) at
-    steps 0, record, 2·record, ... (n/record, d)."""
+    the end state, or with `every` the states at steps 0, every, 2·every, ... (n/every;
+    of a tuple state, its first part). With `record` (an integer) the end state and `y`
+    (the first part of a tuple state) at steps 0, record, 2·record, ... (n/record, d)."""
     term = dfx.ODETerm(vector_field)
     solver = UnrolledTsit5()
     h = period / n
@@ -344,19 +345,19 @@ def _shoot(inputs):
     # Jacobians formed, integration ok, converged, the next pass's mode (evaluate), phase (0
     # Newton, 1 final J, 2 done, 3 iteration limit: at most `newton_steps` steps), residual,
     # the last step, the matrix as formed, the states kept by the last pass, the period
-    # integrations run
+    # integrations run, the iterate the last pass evaluated
     init = (jnp.asarray(0), y_guess, inf, inf, jnp.asarray(J0, dtype=float),
             jnp.where(have_J0, inf, y_guess), jnp.asarray(0), jnp.asarray(True),
             jnp.asarray(False), jnp.where(have_J0, 0, 1).astype(jnp.int32), jnp.asarray(0), inf,
             jnp.zeros(d),
-            jnp.asarray(J0, dtype=float), ys0, jnp.asarray(0))
+            jnp.asarray(J0, dtype=float), ys0, jnp.asarray(0), y_guess)
 
     def cond(c):
         y, ok, phase = c[1], c[7], c[10]
         return (phase < 2) & ok & jnp.all(jnp.isfinite(y))
 
     def body(c):
-        k, y, dy_max, r_prev, J, yJ, nj, _, conv, mode, phase, _, dy_prev, Jb, _, n_int = c
+        k, y, dy_max, r_prev, J, yJ, nj, _, conv, mode, phase, _, dy_prev, Jb, _, n_int, _ = c
         J_kept = J
         p, J, yJ, nj, ok, ys, Q, JQ, have_q = evaluate(y, J, yJ, nj, mode, Jb)
         need_j = mode == 1
@@ -398,9 +399,13 @@ def _shoot(inputs):
         with_q = (tm is not None) & step & (pred <= 0.5 * scale) & far
         mode = jnp.where(need_next, 1, jnp.where(with_q, 2, 0)).astype(jnp.int32)
         return (k + 1, y_next, jnp.where(step, jnp.max(jnp.abs(dy)), dy_max), r_max, J, yJ, nj,
-                ok, conv, mode, phase, r_max, jnp.where(step, dy, 0.0), Jb, ys, n_int + 1 + extra)
+                ok, conv, mode, phase, r_max, jnp.where(step, dy, 0.0), Jb, ys, n_int + 1 + extra,
+                y)
 
-    k, y, _, _, J, _, nj, ok, conv, _, phase, rnorm, _, _, ys, n_int = jax.lax.while_loop(
+    # the iterate the last pass evaluated: the solution when converged (no step follows it);
+    # otherwise the last iterate whose residual (`rnorm`) and kept states are known, not the
+    # step beyond it that was never integrated
+    k, _, _, _, J, _, nj, ok, conv, _, phase, rnorm, _, _, ys, n_int, y = jax.lax.while_loop(
         cond, body, init)
     conv = conv & (phase == 2) & ok & jnp.all(jnp.isfinite(y)) & jnp.all(jnp.isfinite(J))
     return y, jax.lax.stop_gradient((J, conv, rnorm, k, nj, ys, n_int))

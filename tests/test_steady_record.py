@@ -94,3 +94,34 @@ def test_record_every_must_divide_the_steps():
                        record_every=5)
     with pytest.raises(ValueError, match="record_every=4 must be a divisor of fixed_steps=None"):
         periodic_orbit(_chain_field, jnp.zeros(16), _params(), period=1.0, record_every=4)
+
+
+def _free_field(t, y, p):
+    """A forced damped oscillator and a free mass (x'' = 0): the free mass's multipliers are
+    exactly 1, so J − I is singular and the first chord step is not finite."""
+    x, z, v, w = y
+    return jnp.stack([v, w, jnp.cos(t) - x - 0.1 * v, 0.0 * z])
+
+
+@pytest.mark.parametrize("case", ["iteration limit", "step not finite"])
+def test_unconverged_orbit_reports_the_last_iterate_evaluated(case):
+    """An orbit that stops without converging reports the last iterate whose period was
+    integrated: its y0 (finite), residual and kept states belong together (not a step
+    beyond it that was never integrated)."""
+    if case == "iteration limit":
+        f, p, y_guess, period = _chain_field, _params(), jnp.zeros(16), 2.0 * np.pi / 1.3
+        kw = {"newton_steps": 2, "tangent_map": (lambda a: None, _apply)}
+    else:
+        f, p, y_guess, period = _free_field, None, jnp.array([0.1, 0.0, 0.0, 0.2]), 2 * np.pi
+        kw = {}
+    o = periodic_orbit(f, y_guess, p, period=period, fixed_steps=N_STEPS, method="chord",
+                       rtol=1e-15, atol=1e-15, record_every=EVERY, **kw)
+    assert not bool(o.converged)
+    assert bool(jnp.all(jnp.isfinite(o.y0)))
+    P = S._fixed_steps(f, o.y0, p, 0.0, period, N_STEPS)
+    assert float(o.residual) > 1e-12  # not converged: a real residual
+    np.testing.assert_allclose(float(o.residual), float(jnp.max(jnp.abs(P - o.y0))),
+                               rtol=1e-9)
+    ref = S._fixed_steps(f, o.y0, p, 0.0, period, N_STEPS, every=EVERY)
+    np.testing.assert_allclose(o.recorded, ref, rtol=0, atol=1e-13 * float(jnp.max(
+        jnp.abs(ref))))
