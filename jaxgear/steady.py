@@ -34,9 +34,9 @@ on its dominant subspace by a Rayleigh–Ritz step at the solution, or formed an
 ...)` (the mesh frequency, the input torque, the gyroscopic terms and the shaft orders follow
 it, nothing is rebuilt; only the fixed step count's doubling at low speed recompiles) and
 start each Newton solve from a secant predictor through the two previous solutions
-(continuation), with a monodromy matrix formed at the predictor (or, `reuse_monodromy=True`,
-the previous speeds' matrix extrapolated the same way, formed anew only where it does not
-contract). When Newton fails, or lands on an unstable orbit
+(continuation), with the previous speeds' monodromy matrix extrapolated the same way,
+formed anew only where it does not contract (`reuse_monodromy=False`: one formed at every
+predictor). When Newton fails, or lands on an unstable orbit
 (past a fold of the branch), the state is integrated over `settle_periods` periods from the
 previous solution and Newton is restarted from there: the sweep follows the physical jump,
 so sweeping up and down shows the hysteresis of a softening (contact-loss) resonance.
@@ -388,7 +388,10 @@ def _shoot(inputs):
         phase = jnp.where((phase == 0) & (k >= cfg.newton_steps), 3, phase)  # no steps left
         step = phase == 0
         y_next = jnp.where(step, y + dy, y)
-        slow = r_max > cfg.contraction * r_prev
+        # slow contraction: the step that led here (taken with the matrix kept before this
+        # pass) reduced the residual too little; a matrix formed in this pass has not been
+        # tried yet, so it is not formed again at once
+        slow = (r_max > cfg.contraction * r_prev) & ~need_j
         need_next = jnp.where(step, (cfg.method == "newton") | slow, phase == 1)
         # the Rayleigh–Ritz columns ride along when the next iterate is predicted to
         # converge (this step's contraction r/r_prev applied once more) and its check would
@@ -1573,7 +1576,7 @@ def speed_sweep(
     method: Literal["newton", "chord"] = "chord",
     steps_per_mesh_period: int | None = 64,
     predictor: Literal["secant", "previous"] = "secant",
-    reuse_monodromy: bool = False,
+    reuse_monodromy: bool = True,
     contraction: float = 0.5,
     monodromy: Literal["modal", "jacfwd"] = "modal",
     progress: Callable[[int, float], None] | None = None,
@@ -1593,9 +1596,10 @@ def speed_sweep(
       monodromy matrix (updated on its dominant subspace by the Rayleigh–Ritz check of
       :func:`periodic_orbit`) instead of forming one: a speed then costs no monodromy
       matrix unless the residual stops contracting by `contraction` per iteration or the
-      check fails (docs/steady-state.md#speed-sweeps). Default off: with the modal
-      monodromy matrix (≈ 8 period integrations) a fresh matrix at every speed was faster
-      (95.6 s against 122.3 s for 200 speeds in one run, benchmarks/README.md).
+      check fails (docs/steady-state.md#speed-sweeps). Default on: 3.6 s against 6.6 s
+      with a fresh matrix at every speed for the AGB's 200 speeds (108 matrices against
+      210; DTE std agreeing to 1.1e-6 relative, the largest multiplier to 1.7e-9;
+      benchmarks/README.md). `False` forms one at every speed's predictor.
     - `settle_periods`: excitation periods integrated (adaptive steps to `ode_rtol`) from
       the previous solution when Newton fails or lands on an unstable orbit (then Newton is
       retried from there).

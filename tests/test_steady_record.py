@@ -125,3 +125,49 @@ def test_unconverged_orbit_reports_the_last_iterate_evaluated(case):
     ref = S._fixed_steps(f, o.y0, p, 0.0, period, N_STEPS, every=EVERY)
     np.testing.assert_allclose(o.recorded, ref, rtol=0, atol=1e-13 * float(jnp.max(
         jnp.abs(ref))))
+
+
+def _rates(t, y, c):
+    """Uncoupled forced first-order decays (multipliers exp(−c_i T)): the periodic solution
+    is x_i = (c_i cos t + sin t) / (c_i² + 1)."""
+    return jnp.cos(t) - c * y
+
+
+def test_ride_along_columns_dropped_when_the_prediction_fails():
+    """A chord iteration whose contraction was set by a fast mode (the given matrix is zero:
+    plain fixed-point steps) predicts convergence too early: that pass carries the Ritz
+    columns, does not converge, the columns are dropped, and the check at the solution
+    integrates its own. The orbit and the multipliers are still right."""
+    mu = np.concatenate([[0.01], np.linspace(0.9, 0.2, 15)])  # multipliers over 2π
+    c = jnp.asarray(-np.log(mu) / (2.0 * np.pi))
+    period, n = 2.0 * np.pi, 48
+    calls = []
+
+    def apply(aux, y, W, args, t0, per, steps, every=None):
+        jax.debug.callback(lambda k: calls.append(int(k)), W.shape[1])
+
+        def end(z):
+            return S._fixed_steps(_rates, z, args, t0, per, steps)
+
+        JW = jax.vmap(lambda w: jax.jvp(end, (y,), (w,))[1], in_axes=1, out_axes=1)(W)
+        if every is None:
+            return end(y), JW
+        return end(y), JW, S._fixed_steps(_rates, y, args, t0, per, steps, record=every)[1]
+
+    exact = c / (c**2 + 1.0)
+    err = jnp.asarray(np.r_[1.0, np.full(15, 1e-7)])
+    o = periodic_orbit(_rates, exact + err, c, period=period, fixed_steps=n, method="chord",
+                       rtol=0.0, atol=1e-9, monodromy_guess=jnp.zeros((16, 16)),
+                       tangent_map=(lambda a: None, apply))
+    jax.effects_barrier()
+    assert bool(o.converged)
+    np.testing.assert_allclose(o.y0, exact, rtol=0, atol=1e-7)  # the 48-step map's orbit
+    J = jax.jacfwd(lambda z: S._fixed_steps(_rates, z, c, 0.0, period, n))(o.y0)
+    np.testing.assert_allclose(np.sort(np.abs(o.multipliers)),
+                               np.sort(np.abs(np.linalg.eigvals(np.asarray(J)))), atol=1e-12)
+    # the passes with tangent columns, in order: the ride-along (14 columns, dropped), the
+    # matrix formed once the contraction slowed (16: once, not again at the next pass), the
+    # check's own columns at the solution (14)
+    assert calls == [14, 16, 14], calls
+    assert int(o.jacobians) == 1
+    assert int(o.periods) == int(o.newton_steps) + 1  # the check integrated its own period
