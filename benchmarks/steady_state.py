@@ -31,9 +31,9 @@ interleaved, in the same process).
 `sweep`: `jg.speed_sweep` over `--speeds` speeds from 500 to 10 000 r/min (sweep up), timed
 warm (a first sweep over every tenth speed compiles the variants it needs: the fixed step
 count doubles at low speed; anything still compiled in the timed sweep counts in it), with
-a monodromy matrix formed at every speed (the default); `--compare` also times the sweep
-that carries it from speed to speed (`reuse_monodromy=True`) and reports how far the two
-agree.
+the monodromy matrix carried from speed to speed (`reuse_monodromy=True`, the default);
+`--compare` first times the sweep that forms one at every speed (`reuse_monodromy=False`)
+and reports how far the two agree.
 
 The `single` output also holds the warm times of the parts of one steady state (`parts_s`:
 set-up, one period, the monodromy matrix, the Rayleigh–Ritz check).
@@ -255,7 +255,7 @@ def sweep(args):
            "speeds": args.speeds, "method": args.method, "predictor": args.predictor,
            "n_dof": model.n_dof, "n_modes": model.n_modes, "first_call_s": t_compile,
            "cpus": os.cpu_count(), "load_start": load0}
-    runs = [("fresh", False)] + ([("reuse", True)] if args.compare else [])
+    runs = ([("fresh", False)] if args.compare else []) + [("reuse", True)]
     ref = None
     for name, reuse in runs:
         t0 = time.perf_counter()
