@@ -1294,7 +1294,13 @@ def _steady_core(model, maneuver, y_guess, st: _Settings):
     m = model.n_modes
     q0 = s.q_s + s.Phi @ (orbit.y0[:m] * _Q_SCALE)
     qd0 = s.Phi @ (orbit.y0[m:] * _Q_SCALE * s.w_ref)
-    return s, period, orbit, (ts, q, qdot, accel, mesh_out, loads), metrics, (q0, qd0)
+    # the Response's node histories and result code here too (op by op in steady_state they
+    # cost ~0.4 ms, 3 % of a steady state)
+    ni, no = model.node_dofs["power_input"], model.node_dofs["power_output"]
+    nodes = (q[:, np.asarray(ni)], q[:, np.asarray(no)])
+    code = RESULTS.where(orbit.converged, RESULTS.successful, RESULTS.internal_error)
+    return (s, period, orbit, (ts, q, qdot, accel, mesh_out, loads), metrics, (q0, qd0),
+            nodes, code)
 
 
 def _settings(model, maneuver, runouts, max_periods, samples_per_mesh_period, rtol, atol,
@@ -1453,8 +1459,8 @@ def steady_state(
                           method, steps_per_mesh_period)
     st = dataclasses.replace(st, monodromy=_check_monodromy(monodromy, "steady_state"))
     y_guess = _initial_guess(model, initial_guess)
-    s, period, orbit, (ts, q, qdot, accel, mesh_out, loads), metrics, start = _steady_core(
-        model, maneuver, y_guess, st)
+    (s, period, orbit, (ts, q, qdot, accel, mesh_out, loads), metrics, start,
+     (input_disp, output_disp), code) = _steady_core(model, maneuver, y_guess, st)
     if throw and not isinstance(orbit.converged, jax.core.Tracer) and not bool(orbit.converged):
         raise RuntimeError(
             f"steady_state: no periodic solution found at {float(model.speed) / RPM:.6g} r/min "
@@ -1465,10 +1471,8 @@ def steady_state(
     except (TypeError, jax.errors.ConcretizationTypeError):
         f_m, f1 = model.f_mesh, model.f_shaft1
     z1, z2 = model.teeth
-    ni, no = model.node_dofs["power_input"], model.node_dofs["power_output"]
-    code = RESULTS.where(orbit.converged, RESULTS.successful, RESULTS.internal_error)
     resp = Response(ts=ts, q=q, qdot=qdot, q_static=s.q_s, accel_measurement=accel,
-                    input_disp=q[:, np.asarray(ni)], output_disp=q[:, np.asarray(no)],
+                    input_disp=input_disp, output_disp=output_disp,
                     bearing_loads=loads, mesh=mesh_out[0], result=code,
                     num_steps=orbit.newton_steps, f_mesh=f_m, f_shaft1=f1,
                     f_shaft2=f1 * z1 / z2, extra_meshes=mesh_out[1:] or None,
