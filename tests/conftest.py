@@ -34,11 +34,27 @@ def pytest_unconfigure(config):
 
 
 #: Resident-memory level (bytes) above which a test process drops JAX's compiled executables
-#: after a test module (`JAXGEAR_TEST_RSS_LIMIT_GB`, default 8). Two slow-tier workers died
-#: inside XLA in CI after ~30 min of accumulated compilations; clearing at module boundaries
-#: bounds that growth. Set high: each clearing costs the recompilation of the session
-#: fixtures' functions in the next module (at 3 GB it made the fast tier 1.7x slower).
+#: (`JAXGEAR_TEST_RSS_LIMIT_GB`, default 8). Set high: each clearing costs the recompilation of
+#: the fixtures' functions (at 3 GB, checked per module, it made the fast tier 1.7x slower).
 RSS_LIMIT = float(os.environ.get("JAXGEAR_TEST_RSS_LIMIT_GB", "8")) * 2**30
+
+
+def _max_map_count() -> int:
+    try:
+        with open("/proc/sys/vm/max_map_count") as f:
+            return int(f.read())
+    except (OSError, ValueError):
+        return 65530
+
+
+#: Number of memory mappings above which a test process drops JAX's compiled executables
+#: (`JAXGEAR_TEST_MAP_LIMIT`; default 30,000, at most 45 % of the kernel's `vm.max_map_count`,
+#: 65,530 by default). Each executable XLA compiles for the CPU holds about 3.4 mappings of
+#: JIT code until it is freed, so a process that compiles ~19,000 programs reaches the kernel's
+#: limit; from then on every `mmap` fails: Python raises MemoryError with free RAM, XLA reports
+#: "Failed to materialize symbols" or aborts the process. Slow-tier workers got there after
+#: ~20 min (measured: 35,000 mappings in one worker at 4.6 GB RSS, far below RSS_LIMIT).
+MAP_LIMIT = int(os.environ.get("JAXGEAR_TEST_MAP_LIMIT", min(30_000, _max_map_count() * 45 // 100)))
 
 
 def _rss() -> int:
@@ -52,15 +68,69 @@ def _rss() -> int:
     return 0
 
 
-@pytest.fixture(scope="module", autouse=True)
+def _map_count() -> int:
+    try:
+        with open("/proc/self/maps", "rb") as f:
+            return f.read().count(b"\n")
+    except OSError:
+        return 0
+
+
+def _trim_heap() -> None:
+    """Hand the C heap's free pages back to the system (glibc's `malloc_trim`): after
+    `jax.clear_caches` the freed executables otherwise stay in this process's RSS."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
+@pytest.fixture(autouse=True)
 def _bound_memory():
-    """After each test module, clear JAX's caches when this process's RSS exceeds RSS_LIMIT."""
+    """After each test, clear JAX's caches when this process holds more than MAP_LIMIT memory
+    mappings or more than RSS_LIMIT resident memory (the next test recompiles what it needs)."""
     yield
-    if _rss() > RSS_LIMIT:
+    if _map_count() > MAP_LIMIT or _rss() > RSS_LIMIT:
         import gc
 
         jax.clear_caches()
         gc.collect()
+        _trim_heap()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _no_persistent_compilation_cache():
+    """Keep JAX's persistent compilation cache off in test processes.
+
+    The `jaxgear` command switches it on at its entry point (a global JAX setting), and many
+    tests call the command in-process: from then on every compilation of that worker would be
+    serialised to disk, so later tests would run differently depending on which tests the
+    worker ran before (in CI a failed cache write became a warning, which the suite turns into
+    an error).
+    """
+    import jaxgear.io
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(jaxgear.io, "enable_compilation_cache", lambda path=None: None)
+        yield
+    assert jax.config.jax_compilation_cache_dir is None, (
+        "a test switched on JAX's persistent compilation cache: "
+        f"{jax.config.jax_compilation_cache_dir}")
+
+
+@pytest.fixture(autouse=True)
+def _restore_eqx_on_error():
+    """Undo the `jaxgear` command's `EQX_ON_ERROR=nan` after each test: set by an in-process
+    call, it would otherwise reach every subprocess the worker starts later (benchmarks,
+    notebook kernels, two-process studies) and turn their raising checks into NaN."""
+    before = os.environ.get("EQX_ON_ERROR")
+    yield
+    if before is None:
+        os.environ.pop("EQX_ON_ERROR", None)
+    else:
+        os.environ["EQX_ON_ERROR"] = before
 
 
 #: Casing mesh size of the coarse models, m (the built-in cases use 20 / 15 mm).
