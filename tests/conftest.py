@@ -49,11 +49,12 @@ def _max_map_count() -> int:
 
 #: Number of memory mappings above which a test process drops JAX's compiled executables
 #: (`JAXGEAR_TEST_MAP_LIMIT`; default 30,000, at most 45 % of the kernel's `vm.max_map_count`,
-#: 65,530 by default). Each executable XLA compiles for the CPU holds about 3.4 mappings of
-#: JIT code until it is freed, so a process that compiles ~19,000 programs reaches the kernel's
-#: limit; from then on every `mmap` fails: Python raises MemoryError with free RAM, XLA reports
-#: "Failed to materialize symbols" or aborts the process. Slow-tier workers got there after
-#: ~20 min (measured: 35,000 mappings in one worker at 4.6 GB RSS, far below RSS_LIMIT).
+#: 65,530 by default). Compiled CPU programs hold memory mappings of JIT code until they are
+#: freed (a few per program), and a slow-tier worker grew past 35,000 at 4.6 GB RSS, far below
+#: RSS_LIMIT. At the kernel's limit every new `mmap` fails: Python raises MemoryError with free
+#: RAM, XLA reports "Failed to materialize symbols" or aborts the process. Reproduced with
+#: `vm.max_map_count` lowered to 12,000: the fast tier in one process aborted inside XLA
+#: compilation at ~11,500 mappings without this guard, and passed with it.
 MAP_LIMIT = int(os.environ.get("JAXGEAR_TEST_MAP_LIMIT", min(30_000, _max_map_count() * 45 // 100)))
 
 
